@@ -1,0 +1,1 @@
+//! The parcel-lift controller.
