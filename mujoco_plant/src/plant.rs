@@ -1,0 +1,360 @@
+//! [`MujocoPlant`]: the [`Plant`] on MuJoCo.
+
+use mujoco_rs::prelude::*;
+use plant_api::{Actuation, N_ARMS, N_JOINTS, Plant, PlantError, SceneSpec, Sensors, substeps};
+
+use crate::mjcf::{self, ARM_PREFIXES, PARCEL};
+
+/// The MuJoCo data type the plant owns; the data owns its model (boxed, so nothing is
+/// self-referential).
+pub type PlantData = MjData<Box<MjModel>>;
+
+/// Model indices of one arm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmIndices {
+    /// `qpos` address of each joint A1…A7.
+    pub qpos: [usize; N_JOINTS],
+    /// `qvel` (dof) address of each joint.
+    pub dof: [usize; N_JOINTS],
+    /// `ctrl` address of each joint's motor.
+    pub ctrl: [usize; N_JOINTS],
+    /// Control range `[lo, hi]` of each motor, N·m.
+    pub ctrlrange: [[f64; 2]; N_JOINTS],
+    /// Fingertip sphere geom id.
+    pub fingertip_geom: usize,
+    /// Fingertip site id (the sphere centre).
+    pub fingertip_site: usize,
+}
+
+/// Model indices of the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneIndices {
+    /// Per arm.
+    pub arms: [ArmIndices; N_ARMS],
+    /// Parcel body id.
+    pub parcel_body: usize,
+    /// Parcel box geom id.
+    pub parcel_geom: usize,
+    /// `qpos` address of the parcel's free joint (position, then quaternion w x y z).
+    pub parcel_qpos: usize,
+    /// `qvel` address of the parcel's free joint (linear velocity of the body origin in world
+    /// coordinates, then angular velocity in body coordinates: MuJoCo's convention).
+    pub parcel_dof: usize,
+}
+
+impl SceneIndices {
+    fn find(model: &MjModel) -> Result<Self, PlantError> {
+        let id = |ty: MjtObjBase, name: &str| {
+            model.name_to_id(ty, name).ok_or_else(|| PlantError::Backend(format!("generated scene has no {ty:?} named {name}")))
+        };
+        let mut arms = Vec::with_capacity(N_ARMS);
+        for prefix in ARM_PREFIXES {
+            let mut a = ArmIndices {
+                qpos: [0; N_JOINTS],
+                dof: [0; N_JOINTS],
+                ctrl: [0; N_JOINTS],
+                ctrlrange: [[0.0; 2]; N_JOINTS],
+                fingertip_geom: id(MjtObjBase::mjOBJ_GEOM, &format!("{prefix}fingertip"))?,
+                fingertip_site: id(MjtObjBase::mjOBJ_SITE, &format!("{prefix}fingertip"))?,
+            };
+            for j in 0..N_JOINTS {
+                let act = id(MjtObjBase::mjOBJ_ACTUATOR, &format!("{prefix}A{}", j + 1))?;
+                let jnt = model.actuator_trnid()[act][0] as usize;
+                let ctrl = model.actuator_ctrladr()[act] as usize;
+                a.qpos[j] = model.jnt_qposadr()[jnt] as usize;
+                a.dof[j] = model.jnt_dofadr()[jnt] as usize;
+                a.ctrl[j] = ctrl;
+                a.ctrlrange[j] = model.actuator_ctrlrange()[ctrl];
+            }
+            arms.push(a);
+        }
+        let free = id(MjtObjBase::mjOBJ_JOINT, &format!("{PARCEL}_free"))?;
+        Ok(Self {
+            arms: arms.try_into().expect("two arms"),
+            parcel_body: id(MjtObjBase::mjOBJ_BODY, PARCEL)?,
+            parcel_geom: id(MjtObjBase::mjOBJ_GEOM, PARCEL)?,
+            parcel_qpos: model.jnt_qposadr()[free] as usize,
+            parcel_dof: model.jnt_dofadr()[free] as usize,
+        })
+    }
+}
+
+/// Two iiwa 14 arms and a parcel in MuJoCo, torque-controlled.
+///
+/// After [`reset`](Plant::reset), [`set_arm_state`](Plant::set_arm_state) and
+/// [`step`](Plant::step) the plant runs `mj_forward`, so [`sense`](Plant::sense) and
+/// everything in [`data`](Self::data) (positions, `qfrc_bias`, contacts and contact forces)
+/// belong to the current state and the last applied torques.
+#[derive(Debug)]
+pub struct MujocoPlant {
+    spec: SceneSpec,
+    xml: String,
+    data: PlantData,
+    idx: SceneIndices,
+    /// First non-finite joint of the last `apply`, if any.
+    bad_torque: Option<(usize, usize)>,
+    applied: [[f64; N_JOINTS]; N_ARMS],
+    clipped: [[bool; N_JOINTS]; N_ARMS],
+    /// Set when the simulation diverged; cleared by `reset`.
+    diverged: Option<String>,
+}
+
+fn compile(xml: &str) -> Result<(PlantData, SceneIndices), PlantError> {
+    let model = MjModel::from_xml_string(xml).map_err(|e| PlantError::Backend(e.to_string()))?;
+    let idx = SceneIndices::find(&model)?;
+    let data = MjData::try_new(Box::new(model)).map_err(|e| PlantError::Backend(e.to_string()))?;
+    Ok((data, idx))
+}
+
+impl MujocoPlant {
+    /// Builds the scene `spec` and resets it (see [`Plant::reset`]).
+    ///
+    /// # Errors
+    /// [`PlantError::Scene`] if `spec` does not validate, [`PlantError::Backend`] if the
+    /// generated MJCF does not compile.
+    pub fn new(spec: &SceneSpec) -> Result<Self, PlantError> {
+        let xml = scene_xml_for(spec)?;
+        let (data, idx) = compile(&xml)?;
+        let mut plant = Self {
+            spec: spec.clone(),
+            xml,
+            data,
+            idx,
+            bad_torque: None,
+            applied: [[0.0; N_JOINTS]; N_ARMS],
+            clipped: [[false; N_JOINTS]; N_ARMS],
+            diverged: None,
+        };
+        plant.restart();
+        Ok(plant)
+    }
+
+    /// The scene the plant was last reset to.
+    pub fn spec(&self) -> &SceneSpec {
+        &self.spec
+    }
+
+    /// The MJCF the current model was compiled from.
+    pub fn scene_xml(&self) -> &str {
+        &self.xml
+    }
+
+    /// The MuJoCo model (read-only).
+    pub fn model(&self) -> &MjModel {
+        self.data.model()
+    }
+
+    /// The MuJoCo data (read-only), forward-consistent with the current state.
+    pub fn data(&self) -> &PlantData {
+        &self.data
+    }
+
+    /// Model indices of the arms and the parcel.
+    pub fn indices(&self) -> &SceneIndices {
+        &self.idx
+    }
+
+    /// MuJoCo's gravity + Coriolis + centrifugal joint torques (`qfrc_bias`) of arm `arm` at
+    /// the current state, N·m. Feeding these back as torques holds an arm still.
+    ///
+    /// # Panics
+    /// If `arm > 1`.
+    pub fn bias_torques(&self, arm: usize) -> [f64; N_JOINTS] {
+        let b = self.data.qfrc_bias();
+        self.idx.arms[arm].dof.map(|d| b[d])
+    }
+
+    /// World position of arm `arm`'s fingertip site (sphere centre), m.
+    ///
+    /// # Panics
+    /// If `arm > 1`.
+    pub fn fingertip_position(&self, arm: usize) -> [f64; 3] {
+        self.data.site_xpos()[self.idx.arms[arm].fingertip_site]
+    }
+
+    /// MuJoCo's Jacobians of arm `arm`'s fingertip site at the current state (`mj_jacSite`):
+    /// `(jp, jr)` with `jp[i][j]` = ∂(site position)_i/∂q_j and `jr` the angular part, both
+    /// in world coordinates, columns A1…A7.
+    ///
+    /// # Panics
+    /// If `arm > 1`.
+    pub fn fingertip_jacobian(&self, arm: usize) -> ([[f64; N_JOINTS]; 3], [[f64; N_JOINTS]; 3]) {
+        let a = &self.idx.arms[arm];
+        let nv = self.model().ffi().nv as usize;
+        let (jp, jr) = self.data.jac_site(true, true, a.fingertip_site);
+        let pick = |j: &[f64]| std::array::from_fn(|r| a.dof.map(|d| j[r * nv + d]));
+        (pick(&jp), pick(&jr))
+    }
+
+    /// Puts the parcel at `position` (box centre, world, m) with orientation `quat`
+    /// (`[w, x, y, z]`, normalised here) and velocity `twist` = `[ω; v]` (world coordinates,
+    /// v of the box centre; the convention of [`Sensors::parcel_twist`]), then runs
+    /// `mj_forward`. For experiments that start with the parcel elsewhere than on the floor.
+    pub fn set_parcel_state(&mut self, position: [f64; 3], quat: [f64; 4], twist: [f64; 6]) {
+        let n = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let q = quat.map(|v| v / n);
+        let r = quat_to_matrix(q);
+        // Free joint: qvel = [v, world; ω, body coordinates] → ω_body = Rᵀ ω_world.
+        let w_body: [f64; 3] = std::array::from_fn(|i| (0..3).map(|k| r[k][i] * twist[k]).sum());
+        let (pq, pd) = (self.idx.parcel_qpos, self.idx.parcel_dof);
+        let qpos = self.data.qpos_mut();
+        qpos[pq..pq + 3].copy_from_slice(&position);
+        qpos[pq + 3..pq + 7].copy_from_slice(&q);
+        let qvel = self.data.qvel_mut();
+        qvel[pd..pd + 3].copy_from_slice(&twist[3..6]);
+        qvel[pd + 3..pd + 6].copy_from_slice(&w_body);
+        if self.non_finite_state().is_none() {
+            self.data.forward();
+        }
+    }
+
+    /// Normal force between arm `arm`'s fingertip and the parcel, N (see
+    /// [`Sensors::fingertip_normal_force`]).
+    fn fingertip_force(&self, arm: usize) -> f64 {
+        let (tip, parcel) = (self.idx.arms[arm].fingertip_geom as i32, self.idx.parcel_geom as i32);
+        self.data
+            .contact()
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| (c.geom[0] == tip && c.geom[1] == parcel) || (c.geom[0] == parcel && c.geom[1] == tip))
+            .map(|(i, _)| self.data.contact_force(i)[0])
+            .sum()
+    }
+
+    /// Resets the data to the start keyframe and recomputes everything derived.
+    fn restart(&mut self) {
+        self.data.reset_keyframe(0).expect("generated scene has a start keyframe");
+        self.bad_torque = None;
+        self.applied = [[0.0; N_JOINTS]; N_ARMS];
+        self.clipped = [[false; N_JOINTS]; N_ARMS];
+        self.diverged = None;
+        self.data.forward();
+    }
+
+    fn non_finite_state(&self) -> Option<String> {
+        let bad = |name: &str, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|i| format!("{name}[{i}] = {}", v[i]));
+        bad("qpos", self.data.qpos()).or_else(|| bad("qvel", self.data.qvel()))
+    }
+
+    fn diverged_warning(&self) -> Option<String> {
+        let w = self.data.warning();
+        [MjtWarning::mjWARN_BADQPOS, MjtWarning::mjWARN_BADQVEL, MjtWarning::mjWARN_BADQACC]
+            .into_iter()
+            .find(|&k| w[k as usize].number > 0)
+            .map(|k| format!("MuJoCo reported {k:?} at dof {} and reset its data", w[k as usize].lastinfo))
+    }
+}
+
+/// Rotation matrix (row-major) of a unit quaternion `[w, x, y, z]`.
+fn quat_to_matrix([w, x, y, z]: [f64; 4]) -> [[f64; 3]; 3] {
+    [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+}
+
+fn scene_xml_for(spec: &SceneSpec) -> Result<String, PlantError> {
+    mjcf::scene_mjcf(spec).map_err(|e| match e {
+        mjcf::MjcfError::Scene(s) => PlantError::Scene(s),
+        other => PlantError::Backend(other.to_string()),
+    })
+}
+
+impl Plant for MujocoPlant {
+    fn reset(&mut self, scene: &SceneSpec) -> Result<(), PlantError> {
+        let xml = scene_xml_for(scene)?;
+        if xml != self.xml {
+            let (data, idx) = compile(&xml)?;
+            self.data = data;
+            self.idx = idx;
+            self.xml = xml;
+        }
+        self.spec = scene.clone();
+        self.restart();
+        Ok(())
+    }
+
+    fn set_arm_state(&mut self, arm: usize, q: &[f64; N_JOINTS], qd: &[f64; N_JOINTS]) {
+        assert!(arm < N_ARMS, "arm index {arm} out of range");
+        let a = &self.idx.arms[arm];
+        let (qpos_adr, dof_adr) = (a.qpos, a.dof);
+        let qpos = self.data.qpos_mut();
+        for (adr, v) in qpos_adr.iter().zip(q) {
+            qpos[*adr] = *v;
+        }
+        let qvel = self.data.qvel_mut();
+        for (adr, v) in dof_adr.iter().zip(qd) {
+            qvel[*adr] = *v;
+        }
+        // Non-finite states are left for `step` to reject; don't run the pipeline on them.
+        if self.non_finite_state().is_none() {
+            self.data.forward();
+        }
+    }
+
+    fn apply(&mut self, act: &Actuation) {
+        self.bad_torque = None;
+        for (arm, tau) in act.tau.iter().enumerate() {
+            if let Some(j) = tau.iter().position(|t| !t.is_finite()) {
+                self.bad_torque = Some((arm, j));
+                return; // keep the previous torques; `step` refuses until a finite apply
+            }
+        }
+        for (arm, tau) in act.tau.iter().enumerate() {
+            let a = &self.idx.arms[arm];
+            for (j, (&t, &[lo, hi])) in tau.iter().zip(&a.ctrlrange).enumerate() {
+                let clamped = t.clamp(lo, hi);
+                self.clipped[arm][j] = clamped != t;
+                self.applied[arm][j] = clamped;
+            }
+        }
+        let ctrl = self.data.ctrl_mut();
+        for (arm, a) in self.idx.arms.iter().enumerate() {
+            for j in 0..N_JOINTS {
+                ctrl[a.ctrl[j]] = self.applied[arm][j];
+            }
+        }
+    }
+
+    fn step(&mut self, h: f64) -> Result<(), PlantError> {
+        let n = substeps(h, self.spec.timestep)?;
+        if let Some((arm, joint)) = self.bad_torque {
+            return Err(PlantError::NonFiniteTorque { arm, joint });
+        }
+        let time = self.data.time();
+        if let Some(what) = self.diverged.clone().or_else(|| self.non_finite_state()) {
+            return Err(PlantError::NonFiniteState { time, what });
+        }
+        for _ in 0..n {
+            self.data.step();
+        }
+        if let Some(what) = self.diverged_warning().or_else(|| self.non_finite_state()) {
+            self.diverged = Some(what.clone());
+            return Err(PlantError::NonFiniteState { time: self.data.time(), what });
+        }
+        self.data.forward();
+        Ok(())
+    }
+
+    fn sense(&self) -> Sensors {
+        let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        let idx = &self.idx;
+        let (pq, pd) = (idx.parcel_qpos, idx.parcel_dof);
+        // Free joint: qvel = [v of the body origin, world; ω, body coordinates].
+        let r = self.data.xmat()[idx.parcel_body];
+        let w_local = [qvel[pd + 3], qvel[pd + 4], qvel[pd + 5]];
+        let w: [f64; 3] = std::array::from_fn(|i| (0..3).map(|k| r[3 * i + k] * w_local[k]).sum());
+        Sensors {
+            time: self.data.time(),
+            q: std::array::from_fn(|a| idx.arms[a].qpos.map(|i| qpos[i])),
+            qd: std::array::from_fn(|a| idx.arms[a].dof.map(|i| qvel[i])),
+            fingertip_normal_force: std::array::from_fn(|a| self.fingertip_force(a)),
+            parcel_position: [qpos[pq], qpos[pq + 1], qpos[pq + 2]],
+            parcel_quat: [qpos[pq + 3], qpos[pq + 4], qpos[pq + 5], qpos[pq + 6]],
+            parcel_twist: [w[0], w[1], w[2], qvel[pd], qvel[pd + 1], qvel[pd + 2]],
+            tau_applied: self.applied,
+            tau_clipped: self.clipped,
+        }
+    }
+}
