@@ -1,1 +1,3 @@
 //! The parcel-lift controller.
+
+pub mod model;
