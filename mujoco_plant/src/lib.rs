@@ -24,7 +24,7 @@ mod plant;
 
 use std::path::Path;
 
-pub use plant::{ArmIndices, MujocoPlant, PlantData, SceneIndices};
+pub use plant::{ArmIndices, MujocoPlant, PlantData, PlantSnapshot, SceneIndices};
 pub use plant_api::{self, SceneSpec};
 
 /// Why [`write_scene_xml`] failed.

@@ -97,7 +97,28 @@ pub struct MujocoPlant {
     clipped: [[bool; N_JOINTS]; N_ARMS],
     /// Set when the simulation diverged; cleared by `reset`.
     diverged: Option<String>,
+    /// Hash of `xml`, to match snapshots to scenes.
+    scene_hash: u64,
 }
+
+/// A saved plant state ([`MujocoPlant::snapshot`]): MuJoCo's full integration state
+/// (`mjSTATE_INTEGRATION`: time, qpos, qvel, ctrl, warm start, …) and the applied torques.
+#[derive(Clone, Debug)]
+pub struct PlantSnapshot {
+    state: Box<[f64]>,
+    applied: [[f64; N_JOINTS]; N_ARMS],
+    clipped: [[bool; N_JOINTS]; N_ARMS],
+    scene_hash: u64,
+}
+
+fn hash_xml(xml: &str) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    xml.hash(&mut h);
+    h.finish()
+}
+
+const SNAPSHOT_STATE: u32 = MjtState::mjSTATE_INTEGRATION as u32;
 
 fn compile(xml: &str) -> Result<(PlantData, SceneIndices), PlantError> {
     let model = MjModel::from_xml_string(xml).map_err(|e| PlantError::Backend(e.to_string()))?;
@@ -117,6 +138,7 @@ impl MujocoPlant {
         let (data, idx) = compile(&xml)?;
         let mut plant = Self {
             spec: spec.clone(),
+            scene_hash: hash_xml(&xml),
             xml,
             data,
             idx,
@@ -184,6 +206,35 @@ impl MujocoPlant {
         let (jp, jr) = self.data.jac_site(true, true, a.fingertip_site);
         let pick = |j: &[f64]| std::array::from_fn(|r| a.dof.map(|d| j[r * nv + d]));
         (pick(&jp), pick(&jr))
+    }
+
+    /// Saves the current state (to [`restore`](Self::restore) later, e.g. to rerun from a
+    /// checkpoint; deterministic: the same torques from the same snapshot give the same run).
+    pub fn snapshot(&self) -> PlantSnapshot {
+        PlantSnapshot {
+            state: self.data.state(SNAPSHOT_STATE),
+            applied: self.applied,
+            clipped: self.clipped,
+            scene_hash: self.scene_hash,
+        }
+    }
+
+    /// Restores a state saved by [`snapshot`](Self::snapshot) and runs `mj_forward`.
+    ///
+    /// # Errors
+    /// [`PlantError::Backend`] if the snapshot was taken in a different scene; the plant is
+    /// unchanged.
+    pub fn restore(&mut self, snap: &PlantSnapshot) -> Result<(), PlantError> {
+        if snap.scene_hash != self.scene_hash {
+            return Err(PlantError::Backend("snapshot belongs to a different scene".into()));
+        }
+        self.data.set_state(&snap.state, SNAPSHOT_STATE).map_err(|e| PlantError::Backend(e.to_string()))?;
+        self.applied = snap.applied;
+        self.clipped = snap.clipped;
+        self.bad_torque = None;
+        self.diverged = None;
+        self.data.forward();
+        Ok(())
     }
 
     /// Puts the parcel at `position` (box centre, world, m) with orientation `quat`
@@ -268,6 +319,7 @@ impl Plant for MujocoPlant {
             let (data, idx) = compile(&xml)?;
             self.data = data;
             self.idx = idx;
+            self.scene_hash = hash_xml(&xml);
             self.xml = xml;
         }
         self.spec = scene.clone();
@@ -326,8 +378,14 @@ impl Plant for MujocoPlant {
         if let Some(what) = self.diverged.clone().or_else(|| self.non_finite_state()) {
             return Err(PlantError::NonFiniteState { time, what });
         }
-        for _ in 0..n {
-            self.data.step();
+        // The data is forward-consistent on entry (every mutating call ends in mj_forward, and
+        // `apply` only writes ctrl), so the first substep skips mj_step1's position and
+        // velocity stages; the rest are step1 + step2 = mj_step.
+        for i in 0..n {
+            if i > 0 {
+                self.data.step1();
+            }
+            self.data.step2();
         }
         if let Some(what) = self.diverged_warning().or_else(|| self.non_finite_state()) {
             self.diverged = Some(what.clone());
