@@ -511,3 +511,25 @@ fn write_scene_xml_writes_a_loadable_file() {
     assert_eq!(m.ffi().nu, 14);
     std::fs::remove_file(&path).unwrap();
 }
+
+/// The plant's stepping (mj_step2 first, mj_forward after) follows plain mj_step exactly.
+#[test]
+fn plant_step_equals_plain_mj_step() {
+    let mut p = plant();
+    let q1 = [0.3, 0.8, 0.0, -1.2, 0.2, 0.9, 0.0];
+    p.set_arm_state(0, &q1, &[0.1; N_JOINTS]);
+    let mut d = MjData::new(Box::new(p.model().clone()));
+    d.copy_state_from_data(p.data(), MjtState::mjSTATE_INTEGRATION as u32).unwrap();
+    let ts = p.spec().timestep;
+    for k in 0..60 {
+        let tau = Actuation { tau: [[3.0 * (k as f64 * 0.1).sin(); N_JOINTS], [-2.0; N_JOINTS]] };
+        p.apply(&tau);
+        d.ctrl_mut().copy_from_slice(p.data().ctrl());
+        p.step(4.0 * ts).unwrap();
+        for _ in 0..4 {
+            d.step();
+        }
+        assert_eq!(p.data().qpos(), d.qpos(), "step {k}");
+        assert_eq!(p.data().qvel(), d.qvel(), "step {k}");
+    }
+}
