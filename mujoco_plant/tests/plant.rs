@@ -533,3 +533,25 @@ fn plant_step_equals_plain_mj_step() {
         assert_eq!(p.data().qvel(), d.qvel(), "step {k}");
     }
 }
+
+#[test]
+fn snapshot_restore_replays_exactly() {
+    let mut p = plant();
+    p.set_arm_state(0, &[0.3, 0.8, 0.0, -1.2, 0.2, 0.9, 0.0], &[0.2; N_JOINTS]);
+    let snap = p.snapshot();
+    let act = Actuation { tau: [[4.0; N_JOINTS], [-3.0; N_JOINTS]] };
+    let run = |p: &mut MujocoPlant| {
+        for _ in 0..24 {
+            p.apply(&act);
+            p.step(1.0 / 240.0).unwrap();
+        }
+        p.sense()
+    };
+    let first = run(&mut p);
+    p.restore(&snap).unwrap();
+    assert_eq!(p.sense().time, 0.0);
+    let second = run(&mut p);
+    assert_eq!(first, second);
+    let mut other = MujocoPlant::new(&SceneSpec { parcel_mass: 2.0, ..SceneSpec::default() }).unwrap();
+    assert!(other.restore(&snap).is_err());
+}
