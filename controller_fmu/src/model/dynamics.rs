@@ -10,11 +10,12 @@
 //! * c(θ, θ̇) and inverse dynamics by recursive Newton–Euler in {s} (Featherstone's spatial form
 //!   of MR §8.3), gravity entering as a base acceleration `[0; −g]`.
 
-use nalgebra::{Cholesky, Const, Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use super::arm::Arm;
 use super::error::SingularError;
 use super::kinematics::Kinematics;
+use super::linalg::Cholesky;
 use super::se3::{ad_mul, ad_transpose_mul, angular, linear, rotation, stack};
 
 /// The kinematics at θ plus the joint-space dynamics that depend on θ alone: M(θ), g(θ) and a
@@ -26,7 +27,8 @@ pub struct ModelState<const N: usize> {
     kinematics: Kinematics<N>,
     link_inertia: [Matrix3<f64>; N],
     mass_matrix: SMatrix<f64, N, N>,
-    mass_cholesky: Cholesky<f64, Const<N>>,
+    /// Lower Cholesky factor L of M = L Lᵀ.
+    mass_factor: Cholesky<N>,
     gravity_forces: SVector<f64, N>,
     gravity_base: Vector3<f64>,
 }
@@ -61,21 +63,23 @@ impl<const N: usize> TaskSpace<N> {
         mass_matrix: &SMatrix<f64, N, N>,
         gravity_forces: &SVector<f64, N>,
     ) -> Result<Self, SingularError> {
-        let cholesky = Cholesky::new(*mass_matrix).ok_or(SingularError::MassMatrix)?;
-        Self::from_cholesky(jacobian_body, &cholesky, gravity_forces)
+        let mass_factor = Cholesky::new(mass_matrix).ok_or(SingularError::MassMatrix)?;
+        Self::from_mass_factor(jacobian_body, &mass_factor, gravity_forces)
     }
 
-    fn from_cholesky(
+    /// As [`new`](Self::new), from the Cholesky factor L of M (`M = L Lᵀ`).
+    fn from_mass_factor(
         jacobian_body: &SMatrix<f64, 6, N>,
-        mass_cholesky: &Cholesky<f64, Const<N>>,
+        mass_factor: &Cholesky<N>,
         gravity_forces: &SVector<f64, N>,
     ) -> Result<Self, SingularError> {
-        let minv_jt = mass_cholesky.solve(&jacobian_body.transpose());
-        let a: Matrix6<f64> = jacobian_body * minv_jt;
-        let a = (a + a.transpose()) * 0.5;
-        // eq. 3.21 (dynamically consistent form)
-        let inertia = Cholesky::new(a).ok_or(SingularError::Jacobian)?.inverse();
-        let jacobian_inverse_transpose = inertia * minv_jt.transpose();
+        // Y = L⁻¹ J_bᵀ, so J_b M⁻¹ J_bᵀ = Yᵀ Y.
+        let y = mass_factor.solve_lower(&jacobian_body.transpose());
+        let a: Matrix6<f64> = y.transpose() * y;
+        // eq. 3.21 (dynamically consistent form): Λ = (J_b M⁻¹ J_bᵀ)⁻¹
+        let inertia = Cholesky::new(&a).ok_or(SingularError::Jacobian)?.inverse();
+        // J̄ = M⁻¹ J_bᵀ Λ = L⁻ᵀ Y Λ
+        let jacobian_inverse_transpose = mass_factor.solve_lower_transpose(&(y * inertia)).transpose();
         // eq. 3.22
         let gravity = jacobian_inverse_transpose * gravity_forces;
         Ok(Self { inertia, jacobian_inverse_transpose, gravity })
@@ -125,7 +129,7 @@ impl<const N: usize> ModelState<N> {
 
     /// `M(θ)⁻¹ b`, by the stored Cholesky factor.
     pub fn solve_mass(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
-        self.mass_cholesky.solve(b)
+        self.mass_factor.solve(b)
     }
 
     /// `J_bᵀ G_p J_b` with `G_p = diag(0, 0, 0, 1, 1, 1)` (eqs. 3.35–3.36, 3.40): the mass matrix
@@ -148,7 +152,7 @@ impl<const N: usize> ModelState<N> {
     /// # Errors
     /// [`SingularError::Jacobian`] at a singularity (see [`TaskSpace::new`]).
     pub fn task_space(&self) -> Result<TaskSpace<N>, SingularError> {
-        TaskSpace::from_cholesky(&self.kinematics.jacobian_body, &self.mass_cholesky, &self.gravity_forces)
+        TaskSpace::from_mass_factor(&self.kinematics.jacobian_body, &self.mass_factor, &self.gravity_forces)
     }
 
     /// Λ̂, J̄ᵀ and η̂ with a point mass `payload_mass` (kg) at the tip: from
@@ -201,13 +205,14 @@ impl<const N: usize> Arm<N> {
             // eq. 3.20: g_j = −S_jᵀ [h × g; m g]
             gravity_forces[j] = -(w.dot(&first_moment.cross(gravity)) + v.dot(&(gravity * mass)));
         }
-        // Positive definite by construction (see above): no check, NaN propagates.
-        let mass_cholesky = Cholesky::new_unchecked(mass_matrix);
+        // Positive definite by construction (see above); only a non-finite θ fails, and then NaN
+        // propagates instead of a panic.
+        let mass_factor = Cholesky::new(&mass_matrix).unwrap_or_else(Cholesky::nan);
         ModelState {
             kinematics,
             link_inertia,
             mass_matrix,
-            mass_cholesky,
+            mass_factor,
             gravity_forces,
             gravity_base: self.gravity_base,
         }

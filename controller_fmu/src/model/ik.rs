@@ -2,10 +2,11 @@
 //! with Levenberg–Marquardt damping, a step cap and joint-limit clamping): used for the pre-grasp
 //! pose of the joint-space move (§4.1), not inside the control loop.
 
-use nalgebra::{Cholesky, Matrix4, Matrix6, SVector, Vector6};
+use nalgebra::{Matrix4, Matrix6, SVector, Vector6};
 use thiserror::Error;
 
 use super::arm::Arm;
+use super::linalg::Cholesky;
 use super::se3::{angular, is_rigid_transform, linear, pose_error, trans_inv};
 
 /// Bounds of the adaptive damping λ².
@@ -89,10 +90,10 @@ impl<const N: usize> Arm<N> {
             }
             let jb = kin.jacobian_body();
             let a: Matrix6<f64> = jb * jb.transpose() + Matrix6::identity() * damping2;
-            let Some(cholesky) = Cholesky::new(a) else {
+            let Some(factor) = Cholesky::new(&a) else {
                 break;
             };
-            let mut step = jb.transpose() * cholesky.solve(&error);
+            let mut step = jb.transpose() * factor.solve(&error);
             let largest = step.amax();
             if largest > options.max_step {
                 step *= options.max_step / largest;

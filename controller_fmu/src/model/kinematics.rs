@@ -1,7 +1,7 @@
 //! Forward kinematics by the product of exponentials and the space and body Jacobians
 //! (thesis eqs. 3.9–3.17; MR ch. 4–5), in one pass over the joints.
 
-use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, SVector, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, SVector, Vector3};
 
 use super::arm::Arm;
 use super::se3::transform;
@@ -80,7 +80,7 @@ impl<const N: usize> Kinematics<N> {
     /// refuse task-space inversions near a singularity.
     pub fn jacobian_body_singular_values(&self) -> SingularValueBounds {
         let jjt: Matrix6<f64> = self.jacobian_body * self.jacobian_body.transpose();
-        let eig = SymmetricEigen::new(jjt).eigenvalues;
+        let eig = jjt.symmetric_eigenvalues();
         let min = eig.iter().copied().fold(f64::INFINITY, f64::min).max(0.0);
         let max = eig.iter().copied().fold(0.0, f64::max);
         SingularValueBounds { min: min.sqrt(), max: max.sqrt() }

@@ -40,6 +40,7 @@ mod dynamics;
 mod error;
 mod ik;
 mod kinematics;
+mod linalg;
 #[cfg(test)]
 mod reference;
 pub mod se3;
