@@ -623,6 +623,12 @@ mod tests {
         let e = chain(&bad_limits, "b").unwrap_err();
         assert!(matches!(&e, ModelError::InvalidLimits { joint } if joint == "j2"), "{e}");
 
+        let looped = r#"<robot name="t"><link name="base"/><link name="a"/><link name="b"/>
+          <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+          <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint></robot>"#;
+        let e = chain(looped, "a").unwrap_err();
+        assert!(matches!(&e, ModelError::Cycle { joint } if joint == "ab" || joint == "ba"), "{e}");
+
         let e = SerialChain::from_urdf_str(&ok, "b", ChainMode::LockedA3).unwrap_err();
         assert!(matches!(e, ModelError::LockedJointMissing { index: 2, dof: 2 }), "{e}");
 
