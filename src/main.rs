@@ -1,1 +1,223 @@
-fn main() {}
+//! `parcel-lift`: run pick-and-place episodes of two iiwa 14 arms lifting a parcel by friction.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use controller_fmu::control::force_closure::Eq34Form;
+use controller_fmu::control::{ChainMode, Controller, Params};
+use mujoco_plant::MujocoPlant;
+use parcel_lift::master::{NativeBackend, Scenario, run_episode};
+use parcel_lift::record::write_episode;
+
+#[derive(Parser)]
+#[command(name = "parcel-lift", version, about = "Two KUKA iiwa 14 arms pick and place parcels by friction (co-simulation on MuJoCo)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one pick-and-place episode and write its time series, summary and plot.
+    Run(RunArgs),
+    /// Write the generated MuJoCo scene (MJCF) of a scenario.
+    Scene {
+        /// Scenario file (TOML); defaults otherwise.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Output file.
+        #[arg(long, default_value = "scene.xml")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Eq34 {
+    Physics,
+    Thesis,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Chain {
+    LockedA3,
+    Full7,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Preset {
+    /// This project's defaults.
+    Default,
+    /// The thesis's controller as printed (gains of §4.2.1, eq. 3.4 ×μ, no Coriolis).
+    Thesis,
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Scenario file (TOML: [scene], [controller], place_xy, settle_time); flags override it.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Controller parameter preset (applied before the flags below).
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Parcel mass (kg).
+    #[arg(long)]
+    mass: Option<f64>,
+    /// Parcel size (m): one value for a cube, or x,y,z.
+    #[arg(long, value_delimiter = ',', num_args = 1..=3)]
+    size: Option<Vec<f64>>,
+    /// Parcel centre-of-mass offset from its centre (m): x,y,z.
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    com: Option<Vec<f64>>,
+    /// Parcel start x (m); it is picked at (x, -0.4).
+    #[arg(long)]
+    start_x: Option<f64>,
+    /// Duration of the pick-to-place trajectory (s).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Friction coefficient between fingertip and parcel.
+    #[arg(long)]
+    mu: Option<f64>,
+    /// Adaptive mass estimation in the model (eqs. 3.40–3.41).
+    #[arg(long, value_enum)]
+    adaptive: Option<OnOff>,
+    /// Form of eq. 3.4: the physics (÷μ) or as printed in the thesis (×μ).
+    #[arg(long, value_enum)]
+    eq34: Option<Eq34>,
+    /// Joints of the task-space controller: A3 locked (thesis) or all seven.
+    #[arg(long, value_enum)]
+    chain: Option<Chain>,
+    /// Control (communication) rate (Hz); the thesis's is 240.
+    #[arg(long)]
+    control_rate: Option<f64>,
+    /// Output folder.
+    #[arg(long, default_value = "out/run")]
+    out: PathBuf,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Errors of the user's input: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct InputError(String);
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => run(args),
+        Command::Scene { scenario, out } => write_scene(scenario, out),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("parcel-lift: error: {e:#}");
+            if e.downcast_ref::<InputError>().is_some() { ExitCode::from(2) } else { ExitCode::FAILURE }
+        }
+    }
+}
+
+fn load_scenario(path: Option<&PathBuf>) -> Result<Scenario> {
+    let Some(path) = path else { return Ok(Scenario::default()) };
+    let text = std::fs::read_to_string(path).map_err(|e| InputError(format!("cannot read {}: {e}", path.display())))?;
+    toml::from_str(&text).map_err(|e| InputError(format!("{}: {e}", path.display())).into())
+}
+
+fn scenario_from(args: &RunArgs) -> Result<Scenario> {
+    let mut sc = load_scenario(args.scenario.as_ref())?;
+    if let Some(Preset::Thesis) = args.preset {
+        sc.controller = Params::thesis();
+    }
+    let s = &mut sc.scene;
+    if let Some(m) = args.mass {
+        s.parcel_mass = m;
+    }
+    match args.size.as_deref() {
+        None => {}
+        Some([a]) => s.parcel_size = [*a; 3],
+        Some([x, y, z]) => s.parcel_size = [*x, *y, *z],
+        Some(_) => bail!(InputError("--size takes one value or three (x,y,z)".into())),
+    }
+    if let Some(c) = args.com.as_deref() {
+        s.parcel_com_offset = [c[0], c[1], c[2]];
+    }
+    if let Some(x) = args.start_x {
+        s.parcel_start_xy[0] = x;
+    }
+    if let Some(mu) = args.mu {
+        s.mu = mu;
+    }
+    let c = &mut sc.controller;
+    if let Some(d) = args.duration {
+        c.trajectory.duration = d;
+    }
+    if let Some(a) = args.adaptive {
+        c.estimator.adaptive = matches!(a, OnOff::On);
+    }
+    if let Some(f) = args.eq34 {
+        c.force_closure.eq34 = match f {
+            Eq34::Physics => Eq34Form::Physics,
+            Eq34::Thesis => Eq34Form::Thesis,
+        };
+    }
+    if let Some(ch) = args.chain {
+        c.chain = match ch {
+            Chain::LockedA3 => ChainMode::LockedA3,
+            Chain::Full7 => ChainMode::Full7,
+        };
+    }
+    if let Some(rate) = args.control_rate {
+        if !(rate.is_finite() && rate > 0.0) {
+            bail!(InputError(format!("--control-rate must be positive, got {rate}")));
+        }
+        c.control_step = 1.0 / rate;
+    }
+    let sc = sc.consistent();
+    sc.scene.validate().map_err(|e| InputError(e.to_string()))?;
+    sc.controller.validate().map_err(|e| InputError(e.to_string()))?;
+    Ok(sc)
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let scenario = scenario_from(&args)?;
+    let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
+    let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
+    let episode = run_episode(&mut plant, &mut NativeBackend(controller), &scenario)?;
+    write_episode(&args.out, &episode)?;
+    let json = serde_json::to_string_pretty(&episode.summary)?;
+    if args.json {
+        println!("{json}");
+    } else {
+        let s = &episode.summary;
+        println!(
+            "{}: final error {:.4} m, carry MSE {:.2e} m², m̂ {:.3} kg (true {:.3}), max slip {:.4} m, {:.1}× real time",
+            if s.success { "success" } else { "FAILED" },
+            s.final_position_error_m,
+            s.position_mse_m2,
+            s.mass_estimate_kg,
+            s.mass_true_kg,
+            s.max_slip_m,
+            s.real_time_factor
+        );
+        if let Some(f) = &s.failure {
+            println!("failure: {f}");
+        }
+        println!("wrote {}/timeseries.csv and summary.json", args.out.display());
+    }
+    Ok(())
+}
+
+fn write_scene(scenario: Option<PathBuf>, out: PathBuf) -> Result<()> {
+    let sc = load_scenario(scenario.as_ref())?.consistent();
+    mujoco_plant::write_scene_xml(&sc.scene, &out).map_err(|e| InputError(e.to_string()))?;
+    println!("wrote {}", out.display());
+    Ok(())
+}

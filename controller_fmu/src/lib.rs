@@ -1,3 +1,4 @@
 //! The parcel-lift controller.
 
 pub mod model;
+pub mod control;

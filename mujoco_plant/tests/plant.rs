@@ -170,7 +170,7 @@ fn fingertip_kinematics_reproduce_the_urdf_for_both_arms() {
     // Upright: the fingertip is straight above the base at the sum of the link offsets.
     let up = p.fingertip_position(0);
     let height = 0.1575 + 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045 + 0.06;
-    for (got, want) in up.iter().zip([-0.75, 0.0, height]) {
+    for (got, want) in up.iter().zip([-spec.base_half_spacing, 0.0, height]) {
         assert!((got - want).abs() < 1e-12, "{up:?}");
     }
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -422,7 +422,7 @@ fn arms_collide_with_the_parcel_only() {
     let p = MujocoPlant::new(&spec).unwrap();
     assert_eq!(p.data().ffi().ncon, 4, "only the parcel's four corners on the floor");
     // A parcel through arm 1's base capsules touches them.
-    let spec = SceneSpec { parcel_start_xy: [-0.75 + 0.12, 0.0], ..SceneSpec::default() };
+    let spec = SceneSpec { parcel_start_xy: [-SceneSpec::default().base_half_spacing + 0.12, 0.0], ..SceneSpec::default() };
     let p = MujocoPlant::new(&spec).unwrap();
     assert!(parcel_contacts_except_floor(p.data(), &p) > 0);
     // A fingertip pushed into the floor touches it; arm links do not.

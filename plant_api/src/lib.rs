@@ -52,7 +52,7 @@ pub struct SceneSpec {
     /// Fingertip sphere radius, m. Default 0.04.
     pub fingertip_radius: f64,
     /// Half the distance between the arm bases, m: arm 1's base is at `(−d, 0, 0)` with the
-    /// world's orientation, arm 2's at `(+d, 0, 0)` rotated by π about z. Default 0.75.
+    /// world's orientation, arm 2's at `(+d, 0, 0)` rotated by π about z. Default 0.9.
     pub base_half_spacing: f64,
     /// Physics timestep, s. Default 1/960.
     pub timestep: f64,
@@ -74,7 +74,7 @@ impl Default for SceneSpec {
             rolling_friction: 0.0,
             floor_friction: 1.0,
             fingertip_radius: 0.04,
-            base_half_spacing: 0.75,
+            base_half_spacing: 0.9,
             timestep: 1.0 / 960.0,
             gravity: [0.0, 0.0, -9.81],
             arm_start_q: [[0.0; N_JOINTS]; N_ARMS],
@@ -338,11 +338,11 @@ mod tests {
         assert_eq!(s.parcel_start_xy, [0.0, -0.4]);
         assert_eq!(s.mu, 0.8);
         assert_eq!(s.fingertip_radius, 0.04);
-        assert_eq!(s.base_half_spacing, 0.75);
+        assert_eq!(s.base_half_spacing, 0.9);
         assert_eq!(s.timestep, 1.0 / 960.0);
         assert_eq!(s.gravity, [0.0, 0.0, -9.81]);
-        assert_eq!(s.base_position(0), [-0.75, 0.0, 0.0]);
-        assert_eq!(s.base_position(1), [0.75, 0.0, 0.0]);
+        assert_eq!(s.base_position(0), [-0.9, 0.0, 0.0]);
+        assert_eq!(s.base_position(1), [0.9, 0.0, 0.0]);
     }
 
     /// Every invalid field is rejected, and the message names it.

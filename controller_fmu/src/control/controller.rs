@@ -1,0 +1,709 @@
+//! The controller of both arms as one pure step function: `Controller::new(Params)` and
+//! `Controller::step(&Inputs, h, &mut Outputs)`. No allocation, no I/O, no clock inside `step`.
+
+use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector6};
+
+use super::estimator::{filter_mass, mass_sample};
+use super::force_closure::{external_force_x, required_internal_force, split_push_forces};
+use super::hybrid::{ArmDynamics, HybridState, HybridTarget, HybridTorques, constraint_body, hybrid_torques};
+use super::joint_space::{computed_torque, joint_reference};
+use super::params::{ChainMode, ParamError, Params, SqueezeMass};
+use super::supervisor::{Failure, Phase, Timeline};
+use super::trajectory::{ParcelReference, quintic_time_scaling};
+use crate::model::{Arm, ChainMode as ModelChain, IkOptions, se3};
+
+/// Number of joints of one arm.
+pub const N_JOINTS: usize = 7;
+/// The joints of the thesis's 6-DoF arm (A3 held): indices of A1, A2, A4, A5, A6, A7.
+pub const LOCKED_A3_DOFS: [usize; 6] = [0, 1, 3, 4, 5, 6];
+const FULL_DOFS: [usize; 7] = [0, 1, 2, 3, 4, 5, 6];
+/// Index of A3.
+const A3: usize = 2;
+/// Points along the carry at which `Controller::new` checks the reach.
+const REACH_SAMPLES: usize = 8;
+
+/// Everything the controller reads in one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Inputs {
+    /// Time since the start of the episode (s).
+    pub time: f64,
+    /// Joint positions A1…A7 of arm 1 and arm 2 (rad).
+    pub q: [[f64; N_JOINTS]; 2],
+    /// Joint velocities (rad/s).
+    pub qd: [[f64; N_JOINTS]; 2],
+    /// Normal force at each fingertip (N, ≥ 0).
+    pub normal_force: [f64; 2],
+    /// Parcel centre position, world frame (m).
+    pub parcel_position: [f64; 3],
+    /// Parcel orientation, unit quaternion `[w, x, y, z]`.
+    pub parcel_quat: [f64; 4],
+}
+
+impl Inputs {
+    /// Whether every input is finite.
+    pub fn is_finite(&self) -> bool {
+        let arrays = self.q.iter().chain(self.qd.iter()).flatten();
+        self.time.is_finite()
+            && arrays.chain(&self.normal_force).chain(&self.parcel_position).chain(&self.parcel_quat).all(|v| v.is_finite())
+    }
+}
+
+/// Everything the controller writes in one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outputs {
+    /// Joint torques of arm 1 and arm 2 (N·m).
+    pub tau: [[f64; N_JOINTS]; 2],
+    /// Feedforward part of τ (§4.2.4).
+    pub tau_feedforward: [[f64; N_JOINTS]; 2],
+    /// Feedback part of τ (§4.2.4).
+    pub tau_feedback: [[f64; N_JOINTS]; 2],
+    /// Current phase.
+    pub phase: Phase,
+    /// Why the episode failed, if it did.
+    pub failure: Option<Failure>,
+    /// Estimated parcel mass m̂ (kg), the sum of both arms' estimates.
+    pub mass_estimate: f64,
+    /// Each arm's filtered estimate of the mass it carries (kg).
+    pub mass_estimate_arm: [f64; 2],
+    /// The latest per-joint samples `r_i/φ_i` of each arm (kg; NaN where φ_i = 0), table 4.1.
+    pub mass_estimate_joint: [[f64; N_JOINTS]; 2],
+    /// Desired push force of each arm (N).
+    pub force_desired: [f64; 2],
+    /// Required internal force f_i (eq. 3.4) (N).
+    pub force_internal: f64,
+    /// Desired external force along x (eq. 3.6) (N).
+    pub force_external: f64,
+    /// Desired parcel position (m).
+    pub parcel_desired: [f64; 3],
+    /// Fingertip positions from the model's forward kinematics, world frame (m).
+    pub fingertip_position: [[f64; 3]; 2],
+    /// Pose error X_e of each arm, `[ω; v]` (rad, m).
+    pub pose_error: [[f64; 6]; 2],
+    /// Slip of the parcel relative to the fingertips since lift-off (m).
+    pub slip: f64,
+    /// Smallest singular value of each arm's task Jacobian.
+    pub sigma_min: [f64; 2],
+}
+
+/// The model quantities of one arm at one state, all seven joints.
+#[derive(Clone, Copy, Debug)]
+struct ArmEval {
+    pose: Matrix4<f64>,
+    jacobian_body: SMatrix<f64, 6, 7>,
+    /// M̂(θ): the arm's mass matrix, plus the payload's when the model carries it (eq. 3.40).
+    mass_matrix: SMatrix<f64, 7, 7>,
+    /// ĝ(θ) (+ c(θ, θ̇)): the arm's bias plus the payload's weight (eq. 3.41).
+    bias: SVector<f64, 7>,
+    /// The arm alone: M_robot(θ) and g_robot(θ) (+ c), for the estimator (eq. 3.38).
+    mass_matrix_robot: SMatrix<f64, 7, 7>,
+    bias_robot: SVector<f64, 7>,
+    /// `J_bᵀ G_p J_b` of a unit point mass at the fingertip (eq. 3.35–3.36).
+    payload_inertia: SMatrix<f64, 7, 7>,
+    /// Unit-mass point-payload gravity g_1(θ) (eq. 3.38).
+    gravity_unit_payload: SVector<f64, 7>,
+}
+
+/// Per-arm state that persists between steps.
+#[derive(Clone, Copy, Debug, Default)]
+struct ArmState {
+    hybrid: HybridState,
+    /// Start of the current task-space segment (fingertip pose).
+    segment_start: Matrix4<f64>,
+    /// Fingertip centre relative to its nominal place on the parcel's face, captured at lift-off
+    /// (the x part is unused: x is force-controlled).
+    carry_offset: Vector3<f64>,
+    /// Desired tool rotation from lift-off to release.
+    carry_rotation: Matrix3<f64>,
+    /// Joint configuration at the start of the episode.
+    start_q: SVector<f64, 7>,
+    /// Last output torque and velocity, for the estimator.
+    last_tau: SVector<f64, 7>,
+    last_qd: SVector<f64, 7>,
+}
+
+/// The controller of both arms.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    params: Params,
+    /// Each arm's model, all seven joints, with its base pose in the world.
+    models: [Arm<7>; 2],
+    /// The same arms with A3 held, for the inverse kinematics of the 6-DoF mode.
+    models_locked: [Arm<6>; 2],
+    push: [Vector3<f64>; 2],
+    pregrasp_q: [SVector<f64, 7>; 2],
+    timeline: Timeline,
+    arms: [ArmState; 2],
+    phase: Phase,
+    failure: Option<Failure>,
+    started: bool,
+    mass_estimate_arm: [f64; 2],
+    lift_slip_ref: [f64; 2],
+}
+
+impl Controller {
+    /// Build the controller: validate the parameters, load the robot model, and solve the
+    /// inverse kinematics of the pre-grasp and place poses (so an unreachable task is refused
+    /// here rather than discovered mid-episode).
+    ///
+    /// # Errors
+    /// [`ParamError`] for a parameter out of range or a pose out of reach.
+    pub fn new(params: Params) -> Result<Self, ParamError> {
+        params.validate()?;
+        let d = params.base_half_spacing;
+        let bases = [
+            se3::transform(&Matrix3::identity(), &Vector3::new(-d, 0.0, 0.0)),
+            se3::transform(&rot_z_pi(), &Vector3::new(d, 0.0, 0.0)),
+        ];
+        let gravity = Vector3::from(params.gravity);
+        let model_error = |e: crate::model::ModelError| ParamError::Model(e.to_string());
+        let build7 = |base: &Matrix4<f64>| {
+            Arm::<7>::iiwa14(ModelChain::Full7)?.with_base_pose(base)?.with_gravity(&gravity)
+        };
+        let build6 = |base: &Matrix4<f64>| {
+            Arm::<6>::iiwa14(ModelChain::LockedA3)?.with_base_pose(base)?.with_gravity(&gravity)
+        };
+        let models = [build7(&bases[0]).map_err(model_error)?, build7(&bases[1]).map_err(model_error)?];
+        let models_locked = [build6(&bases[0]).map_err(model_error)?, build6(&bases[1]).map_err(model_error)?];
+        let push = [Vector3::x(), -Vector3::x()];
+        let mut c = Self {
+            params,
+            models,
+            models_locked,
+            push,
+            pregrasp_q: [SVector::zeros(); 2],
+            timeline: Timeline::new(&params.schedule, params.trajectory.duration),
+            arms: [ArmState::default(); 2],
+            phase: Phase::PreGrasp,
+            failure: None,
+            started: false,
+            mass_estimate_arm: [0.0; 2],
+            lift_slip_ref: [0.0; 2],
+        };
+        let traj = params.trajectory;
+        let b0 = params.tool_pitch;
+        for arm in 0..2 {
+            let pre = c.fingertip_target(arm, traj.pick, params.schedule.clearance, b0);
+            c.pregrasp_q[arm] = c.solve_ik_seeded(arm, &pre, "trajectory.pick", "pre-grasp")?;
+            // The carry keeps the grasp's orientation: check the path is reachable with it.
+            let grasp = c.fingertip_target(arm, traj.pick, 0.0, b0);
+            let mut q = c.solve_ik(arm, &grasp, &c.pregrasp_q[arm], "trajectory.pick", "grasp")?;
+            for k in 1..=REACH_SAMPLES {
+                let s = k as f64 / REACH_SAMPLES as f64;
+                let centre = traj.reference(s * traj.duration).position;
+                let offset = Vector3::from(centre) - Vector3::from(traj.pick);
+                let pose = se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset));
+                let what = if k == REACH_SAMPLES { "place" } else { "carry" };
+                q = c.solve_ik(arm, &pose, &q, "trajectory", what)?;
+            }
+        }
+        Ok(c)
+    }
+
+    /// The parameters this controller runs with.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Joint configuration of the pre-grasp pose of `arm` (from IK at construction).
+    pub fn pregrasp_configuration(&self, arm: usize) -> [f64; 7] {
+        self.pregrasp_q[arm].into()
+    }
+
+    /// Back to the state of a new controller with the same parameters.
+    pub fn reset(&mut self) {
+        self.arms = [ArmState::default(); 2];
+        self.phase = Phase::PreGrasp;
+        self.failure = None;
+        self.started = false;
+        self.mass_estimate_arm = [0.0; 2];
+        self.lift_slip_ref = [0.0; 2];
+    }
+
+    /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
+    /// `gap` away from the parcel face and the tool pitched down by `pitch`.
+    fn fingertip_target(&self, arm: usize, parcel: [f64; 3], gap: f64, pitch: f64) -> Matrix4<f64> {
+        let half = 0.5 * self.params.parcel_size[0] + self.params.fingertip_radius + gap;
+        let p = Vector3::from(parcel) - self.push[arm] * half;
+        se3::transform(&self.tool_rotation(arm, &p, pitch), &p)
+    }
+
+    /// [`solve_ik`](Self::solve_ik) from each of the elbow-up seeds in turn.
+    fn solve_ik_seeded(
+        &self,
+        arm: usize,
+        target_world: &Matrix4<f64>,
+        parameter: &'static str,
+        what: &'static str,
+    ) -> Result<SVector<f64, 7>, ParamError> {
+        let mut last = None;
+        for seed in ELBOW_UP_SEEDS {
+            match self.solve_ik(arm, target_world, &SVector::from(seed), parameter, what) {
+                Ok(q) => return Ok(q),
+                Err(e) => last = Some(e),
+            }
+        }
+        Err(last.expect("there is at least one seed"))
+    }
+
+    fn solve_ik(
+        &self,
+        arm: usize,
+        target_world: &Matrix4<f64>,
+        seed: &SVector<f64, 7>,
+        parameter: &'static str,
+        what: &'static str,
+    ) -> Result<SVector<f64, 7>, ParamError> {
+        let options = IkOptions { tolerance_rotation: 1e-7, tolerance_translation: 1e-7, ..IkOptions::default() };
+        let unreachable = |e: crate::model::IkError| ParamError::Unreachable { parameter, arm: arm + 1, what, reason: e.to_string() };
+        match self.params.chain {
+            ChainMode::Full7 => self.models[arm].inverse_kinematics_world(target_world, seed, &options).map_err(unreachable),
+            ChainMode::LockedA3 => {
+                let seed6 = SVector::<f64, 6>::from_fn(|r, _| seed[LOCKED_A3_DOFS[r]]);
+                let q6 = self.models_locked[arm].inverse_kinematics_world(target_world, &seed6, &options).map_err(unreachable)?;
+                let mut q = SVector::<f64, 7>::zeros();
+                for (k, &j) in LOCKED_A3_DOFS.iter().enumerate() {
+                    q[j] = q6[k];
+                }
+                Ok(q)
+            }
+        }
+    }
+
+    fn evaluate(&self, arm: usize, q: &SVector<f64, 7>, qd: &SVector<f64, 7>, payload: f64) -> ArmEval {
+        let model = &self.models[arm];
+        let state = model.state(q);
+        let kin = state.kinematics();
+        let mut bias_robot = *state.gravity_forces();
+        if self.params.coriolis {
+            bias_robot += model.coriolis_forces(&state, qd);
+        }
+        let mass_matrix_robot = *state.mass_matrix();
+        let payload_inertia = state.payload_mass_matrix();
+        let gravity_unit_payload = state.payload_gravity_forces(); // g_1(θ), eq. 3.38
+        let inertia_payload = if self.params.estimator.payload_inertia { payload } else { 0.0 };
+        ArmEval {
+            pose: *kin.pose_world(),
+            jacobian_body: *kin.jacobian_body(),
+            mass_matrix: mass_matrix_robot + payload_inertia * inertia_payload, // eq. 3.40
+            bias: bias_robot + gravity_unit_payload * payload,                  // eq. 3.41
+            mass_matrix_robot,
+            bias_robot,
+            payload_inertia,
+            gravity_unit_payload,
+        }
+    }
+
+    /// One control step of length `h`.
+    pub fn step(&mut self, inputs: &Inputs, h: f64, out: &mut Outputs) {
+        *out = Outputs { phase: self.phase, failure: self.failure, ..Outputs::default() };
+        if !inputs.is_finite() || !(h > 0.0) {
+            self.fail(Failure::Unstable);
+            out.phase = self.phase;
+            out.failure = self.failure;
+            return; // zero torques: nothing finite to compensate
+        }
+        let q = inputs.q.map(SVector::<f64, 7>::from);
+        let qd = inputs.qd.map(SVector::<f64, 7>::from);
+        if !self.started {
+            self.started = true;
+            for arm in 0..2 {
+                self.arms[arm].start_q = q[arm];
+                self.arms[arm].last_qd = qd[arm];
+            }
+        }
+
+        let t = inputs.time;
+        let (scheduled, since) = self.timeline.phase_at(t);
+        if self.failure.is_none() && scheduled != self.phase {
+            self.enter_phase(scheduled, &q, inputs);
+        }
+        let phase = self.phase;
+        let p = self.params;
+
+        // Parcel reference and forces (thesis §3.2).
+        let reference = self.parcel_reference(t);
+        let m_hat: f64 = self.mass_estimate_arm.iter().sum();
+        let adaptive = p.estimator.adaptive;
+        let squeeze_mass = match p.squeeze_mass {
+            SqueezeMass::Fixed => p.squeeze_mass_kg,
+            SqueezeMass::EstimatePlusMargin if phase == Phase::Carry && m_hat > 0.0 => {
+                (m_hat * (1.0 + p.squeeze_margin)).max(p.squeeze_mass_kg.min(m_hat * 2.0))
+            }
+            SqueezeMass::EstimatePlusMargin => p.squeeze_mass_kg,
+        };
+        // Payload in the model: half the estimate on each arm, while carrying (eqs. 3.40–3.41).
+        let payload = if adaptive && phase == Phase::Carry { 0.5 * m_hat } else { 0.0 };
+        let evals = [0, 1].map(|arm| self.evaluate(arm, &q[arm], &qd[arm], payload));
+        for arm in 0..2 {
+            out.fingertip_position[arm] = se3::translation(&evals[arm].pose).into();
+        }
+        // The squeezed parcel moves with the fingertips along x.
+        let parcel_vx = 0.5 * (0..2).map(|arm| fingertip_velocity_world(&evals[arm], &qd[arm]).x).sum::<f64>();
+
+        let f_internal = required_internal_force(&p.force_closure, squeeze_mass, reference.acceleration);
+        let x_mass = if adaptive { m_hat.max(1.0) } else { p.squeeze_mass_kg };
+        let (f_external, ramp) = match phase {
+            Phase::Squeeze => (0.0, smooth_ramp(since / (0.5 * self.timeline.duration(phase)))),
+            Phase::Carry => {
+                let e = reference.position[0] - inputs.parcel_position[0];
+                let e_dot = reference.velocity[0] - parcel_vx;
+                (external_force_x(&p.force_closure, x_mass, reference.acceleration[0], e, e_dot), 1.0)
+            }
+            Phase::Release => (0.0, 1.0 - smooth_ramp(since / self.timeline.duration(phase))),
+            _ => (0.0, 0.0),
+        };
+        let push_force = split_push_forces(f_internal * ramp, f_external * ramp);
+
+
+        if phase == Phase::Carry && self.failure.is_none() {
+            self.estimate_mass(&evals, &q, &qd, inputs, h, out);
+            self.check_carry(&reference, inputs, out);
+        }
+
+        for arm in 0..2 {
+            let eval = &evals[arm];
+            let target = self.arm_target(arm, phase, since, &reference, inputs, push_force[arm], &eval.pose);
+            let torques = match (self.phase, target) {
+                (Phase::Failed, _) => Ok(hold_torques(eval, &qd[arm], self.params.joint.kd)),
+                (_, None) => Ok(self.joint_space_torques(arm, since, eval, &q[arm], &qd[arm])),
+                (_, Some(target)) => self.task_space_torques(arm, eval, &target, &q[arm], &qd[arm], h, out),
+            };
+            match torques {
+                Ok((ff, fb)) => {
+                    let tau = ff + fb;
+                    if tau.iter().all(|v| v.is_finite()) {
+                        out.tau[arm] = tau.into();
+                        out.tau_feedforward[arm] = ff.into();
+                        out.tau_feedback[arm] = fb.into();
+                        self.arms[arm].last_tau = tau;
+                    } else {
+                        self.fail(Failure::Unstable);
+                    }
+                }
+                Err(_) => self.fail(Failure::Unstable),
+            }
+            self.arms[arm].last_qd = qd[arm];
+        }
+
+        if phase == Phase::Done && self.failure.is_none() {
+            let miss = dist3(&inputs.parcel_position, &p.trajectory.place);
+            if miss > p.failure.place_tolerance {
+                self.fail(Failure::MissedTarget);
+            }
+        }
+        out.phase = self.phase;
+        out.failure = self.failure;
+        out.mass_estimate = self.mass_estimate_arm.iter().sum();
+        out.mass_estimate_arm = self.mass_estimate_arm;
+        out.force_desired = push_force;
+        out.force_internal = f_internal * ramp;
+        out.force_external = f_external * ramp;
+        out.parcel_desired = reference.position;
+    }
+
+    fn fail(&mut self, why: Failure) {
+        if self.failure.is_none() {
+            self.failure = Some(why);
+            self.phase = Phase::Failed;
+        }
+    }
+
+    fn enter_phase(&mut self, next: Phase, q: &[SVector<f64, 7>; 2], inputs: &Inputs) {
+        for arm in 0..2 {
+            let pose = self.models[arm].forward_kinematics_world(&q[arm]);
+            let half = 0.5 * self.params.parcel_size[0] + self.params.fingertip_radius;
+            let nominal = Vector3::from(self.params.trajectory.pick) - self.push[arm] * half;
+            let rotation = self.tool_rotation(arm, &nominal, self.params.tool_pitch);
+            let state = &mut self.arms[arm];
+            state.hybrid.reset();
+            state.segment_start = pose;
+            if next == Phase::Carry {
+                state.carry_offset = se3::translation(&pose) - nominal;
+                state.carry_rotation = rotation;
+            }
+        }
+        if next == Phase::Carry {
+            self.lift_slip_ref = self.parcel_minus_tips(inputs, &self.arms.map(|a| a.segment_start));
+        }
+        self.phase = next;
+    }
+
+    /// Parcel (y, z) relative to the midpoint of the fingertips.
+    fn parcel_minus_tips(&self, inputs: &Inputs, poses: &[Matrix4<f64>; 2]) -> [f64; 2] {
+        let mid = |i: usize| 0.5 * (poses[0][(i, 3)] + poses[1][(i, 3)]);
+        [inputs.parcel_position[1] - mid(1), inputs.parcel_position[2] - mid(2)]
+    }
+
+    fn parcel_reference(&self, t: f64) -> ParcelReference {
+        let traj = &self.params.trajectory;
+        match self.phase {
+            Phase::Carry => traj.reference(t - self.timeline.start(Phase::Carry)),
+            Phase::Release | Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
+            _ => ParcelReference { position: traj.pick, ..Default::default() },
+        }
+    }
+
+    /// The task-space target of `arm` in `phase`, or `None` for joint-space control.
+    fn arm_target(
+        &self,
+        arm: usize,
+        phase: Phase,
+        since: f64,
+        reference: &ParcelReference,
+        inputs: &Inputs,
+        push_force: f64,
+        pose: &Matrix4<f64>,
+    ) -> Option<HybridTarget> {
+        let p = &self.params;
+        let (sched, traj) = (&p.schedule, &p.trajectory);
+        let free = |goal: Matrix4<f64>, duration: f64| {
+            let start = self.arms[arm].segment_start;
+            Some(straight_line_target(&start, &goal, since, duration))
+        };
+        let duration = self.timeline.duration(phase);
+        match phase {
+            Phase::PreGrasp => None,
+            Phase::Approach => free(self.fingertip_target(arm, traj.pick, sched.contact_gap, p.tool_pitch), duration),
+            Phase::Retreat => free(self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch), duration),
+            Phase::Done => free(self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch), 0.0),
+            Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
+                let push = self.push[arm];
+                let r = p.fingertip_radius;
+                let state = &self.arms[arm];
+                // The nominal fingertip centre: the parcel reference, offset to its face.
+                let half = 0.5 * p.parcel_size[0] + r;
+                let nominal = |v: &[f64; 3]| Vector3::from(*v);
+                let (mut position, mut velocity, mut acceleration) = match phase {
+                    Phase::Carry => (
+                        nominal(&reference.position) - push * half + state.carry_offset,
+                        nominal(&reference.velocity),
+                        nominal(&reference.acceleration),
+                    ),
+                    _ => (se3::translation(&state.segment_start), Vector3::zeros(), Vector3::zeros()),
+                };
+                // The tool keeps one orientation from squeeze to release: any turn of the
+                // sphere would roll it over the face and walk the contact point away from the
+                // parcel's centre line (a lever for gravity about the contact axis), or spin
+                // the parcel about that axis through torsional friction.
+                let rotation = match phase {
+                    Phase::Squeeze => self.tool_rotation(arm, &position, p.tool_pitch),
+                    _ => state.carry_rotation,
+                };
+                // Along the push the position is force-controlled: desire where the tip is.
+                position.x = pose[(0, 3)];
+                velocity.x = 0.0;
+                acceleration.x = 0.0;
+                let (twist, twist_rate) = desired_body_twist(&rotation, &velocity, &acceleration);
+                let target = HybridTarget {
+                    pose: se3::transform(&rotation, &position),
+                    twist,
+                    twist_rate,
+                    push_direction: Some(push),
+                    force: push_force,
+                    measured_force: inputs.normal_force[arm],
+                };
+                Some(target)
+            }
+        }
+    }
+
+    /// The fingertip's orientation at a fingertip centre `position` outside the carry: the
+    /// tool axis lies in the vertical plane through the arm's base and the fingertip (so A5
+    /// and A7 stay near zero and the wrist does not flip) and is pitched down by `pitch`:
+    /// `z_t = u cos β − ẑ sin β`, `y_t = ẑ × u`, `u` the horizontal direction from the base.
+    fn tool_rotation(&self, arm: usize, position: &Vector3<f64>, pitch: f64) -> Matrix3<f64> {
+        let base = se3::translation(self.models[arm].base_pose());
+        let u = Vector3::new(position.x - base.x, position.y - base.y, 0.0).normalize();
+        let y = Vector3::z().cross(&u);
+        let z = u * pitch.cos() - Vector3::z() * pitch.sin();
+        Matrix3::from_columns(&[y.cross(&z), y, z])
+    }
+
+    fn joint_space_torques(
+        &self,
+        arm: usize,
+        since: f64,
+        eval: &ArmEval,
+        q: &SVector<f64, 7>,
+        qd: &SVector<f64, 7>,
+    ) -> (SVector<f64, 7>, SVector<f64, 7>) {
+        let duration = self.timeline.duration(Phase::PreGrasp);
+        let reference = joint_reference(&self.arms[arm].start_q, &self.pregrasp_q[arm], since, duration);
+        computed_torque(&self.params.joint, &eval.mass_matrix, &eval.bias, q, qd, &reference)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn task_space_torques(
+        &mut self,
+        arm: usize,
+        eval: &ArmEval,
+        target: &HybridTarget,
+        q: &SVector<f64, 7>,
+        qd: &SVector<f64, 7>,
+        h: f64,
+        out: &mut Outputs,
+    ) -> Result<(SVector<f64, 7>, SVector<f64, 7>), super::hybrid::HybridError> {
+        let gains = self.params.hybrid;
+        let state = &mut self.arms[arm].hybrid;
+        match self.params.chain {
+            ChainMode::LockedA3 => {
+                let dynamics = select_dofs(eval, qd, &LOCKED_A3_DOFS);
+                let r = hybrid_torques(&gains, state, &dynamics, target, None, h)?;
+                out.pose_error[arm] = r.pose_error.into();
+                out.sigma_min[arm] = sigma_min(&dynamics.jacobian_body);
+                let (mut ff, mut fb) = scatter(&r, &LOCKED_A3_DOFS);
+                // A3 held at 0 by a joint PD with gravity compensation.
+                let j = self.params.joint;
+                ff[A3] = eval.bias[A3];
+                fb[A3] = eval.mass_matrix[(A3, A3)] * (-j.kp * q[A3] - j.kd * qd[A3]);
+                Ok((ff, fb))
+            }
+            ChainMode::Full7 => {
+                let dynamics = select_dofs(eval, qd, &FULL_DOFS);
+                let j = self.params.joint;
+                let posture = eval.mass_matrix * ((self.pregrasp_q[arm] - q) * j.kp - qd * j.kd);
+                let r = hybrid_torques(&gains, state, &dynamics, target, Some(&posture), h)?;
+                out.pose_error[arm] = r.pose_error.into();
+                out.sigma_min[arm] = sigma_min(&dynamics.jacobian_body);
+                let (ff, _) = scatter(&r, &FULL_DOFS);
+                Ok((ff, r.total - ff))
+            }
+        }
+    }
+
+    /// The adaptive estimator (eqs. 3.38, 3.39/4.1), gated on the parcel being lifted and
+    /// squeezed: it runs only while the parcel is clear of the floor, both fingertips carry at
+    /// least half their desired force, and the carry is between 10 % and 90 % of its duration
+    /// (at lift-off and touch-down the residual holds the floor's reaction, not the mass).
+    fn estimate_mass(&mut self, evals: &[ArmEval; 2], _q: &[SVector<f64, 7>; 2], qd: &[SVector<f64, 7>; 2], inputs: &Inputs, h: f64, out: &mut Outputs) {
+        let p = &self.params;
+        let t_carry = inputs.time - self.timeline.start(Phase::Carry);
+        let (s, _, _) = quintic_time_scaling(t_carry, p.trajectory.duration);
+        let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + 0.01;
+        let squeezed = inputs.normal_force.iter().all(|&f| f > 0.25 * p.squeeze_mass_kg);
+        let gate = lifted && squeezed && (0.1..=0.9).contains(&s);
+        for arm in 0..2 {
+            let e = &evals[arm];
+            let qdd = (qd[arm] - self.arms[arm].last_qd) / h;
+            let a = constraint_body(&se3::rotation(&e.pose), &self.push[arm]);
+            let f_tip = a * inputs.normal_force[arm];
+            let residual = self.arms[arm].last_tau - e.bias_robot - e.jacobian_body.transpose() * f_tip - e.mass_matrix_robot * qdd;
+            let regressor = e.payload_inertia * qdd + e.gravity_unit_payload;
+            let (r, phi): ([f64; 7], [f64; 7]) = (residual.into(), regressor.into());
+            for j in 0..7 {
+                out.mass_estimate_joint[arm][j] = if phi[j] != 0.0 { r[j] / phi[j] } else { f64::NAN };
+            }
+            if !gate {
+                continue;
+            }
+            let sample = match p.chain {
+                ChainMode::LockedA3 => {
+                    let pick = |v: &[f64; 7]| LOCKED_A3_DOFS.map(|k| v[k]);
+                    mass_sample(&p.estimator, &LOCKED_A3_DOFS, &pick(&r), &pick(&phi))
+                }
+                ChainMode::Full7 => mass_sample(&p.estimator, &FULL_DOFS, &r, &phi),
+            };
+            if let Some(sample) = sample.filter(|m| m.is_finite()) {
+                self.mass_estimate_arm[arm] = filter_mass(self.mass_estimate_arm[arm], sample, p.estimator.filter_gain);
+            }
+        }
+    }
+
+    fn check_carry(&mut self, reference: &ParcelReference, inputs: &Inputs, out: &mut Outputs) {
+        let poses = [0, 1].map(|arm| {
+            let mut t = Matrix4::identity();
+            t[(0, 3)] = out.fingertip_position[arm][0];
+            t[(1, 3)] = out.fingertip_position[arm][1];
+            t[(2, 3)] = out.fingertip_position[arm][2];
+            t
+        });
+        let now = self.parcel_minus_tips(inputs, &poses);
+        let slip = (now[0] - self.lift_slip_ref[0]).hypot(now[1] - self.lift_slip_ref[1]);
+        out.slip = slip;
+        if inputs.parcel_position[2] < reference.position[2] - self.params.failure.drop_distance {
+            self.fail(Failure::Dropped);
+        } else if slip > self.params.failure.max_slip {
+            self.fail(Failure::Slipped);
+        }
+    }
+}
+
+/// World-frame linear velocity of the fingertip centre: `R_sb J_v θ̇`.
+fn fingertip_velocity_world(eval: &ArmEval, qd: &SVector<f64, 7>) -> Vector3<f64> {
+    se3::rotation(&eval.pose) * (eval.jacobian_body.fixed_rows::<3>(3) * qd)
+}
+
+/// Body twist and its rate of a frame with constant rotation `r` moving at world velocity `v`
+/// and acceleration `a`: `V = [0; Rᵀv]`, `V̇ = [0; Rᵀa]`.
+fn desired_body_twist(r: &Matrix3<f64>, v: &Vector3<f64>, a: &Vector3<f64>) -> (Vector6<f64>, Vector6<f64>) {
+    let rt = r.transpose();
+    (se3::stack(&Vector3::zeros(), &(rt * v)), se3::stack(&Vector3::zeros(), &(rt * a)))
+}
+
+fn rot_z_pi() -> Matrix3<f64> {
+    Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Seeds for the inverse kinematics of the pre-grasp pose: elbow up, reaching forward and down,
+/// from near to far; the first that converges wins.
+const ELBOW_UP_SEEDS: [[f64; 7]; 4] = [
+    [0.0, 0.7, 0.0, -1.4, 0.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0, -2.0, 0.0, 1.5, 0.0],
+    [0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0],
+    [0.0, 1.5, 0.0, -0.8, 0.0, 1.0, 0.0],
+];
+
+fn smooth_ramp(x: f64) -> f64 {
+    quintic_time_scaling(x, 1.0).0
+}
+
+fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Quintic straight-line motion of the fingertip position from `start` to `goal` (orientation
+/// of `goal` throughout).
+fn straight_line_target(start: &Matrix4<f64>, goal: &Matrix4<f64>, t: f64, duration: f64) -> HybridTarget {
+    let (s, ds, dds) = if duration > 0.0 { quintic_time_scaling(t, duration) } else { (1.0, 0.0, 0.0) };
+    let p0 = se3::translation(start);
+    let p1 = se3::translation(goal);
+    let delta = p1 - p0;
+    let rotation = se3::rotation(goal);
+    let pose = se3::transform(&rotation, &(p0 + delta * s));
+    let r_t = rotation.transpose();
+    let mut twist = Vector6::zeros();
+    let mut twist_rate = Vector6::zeros();
+    twist.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * ds));
+    twist_rate.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * dds));
+    HybridTarget { pose, twist, twist_rate, push_direction: None, force: 0.0, measured_force: 0.0 }
+}
+
+/// Gravity compensation and joint damping: what a failed episode holds the arms with.
+fn hold_torques(eval: &ArmEval, qd: &SVector<f64, 7>, kd: f64) -> (SVector<f64, 7>, SVector<f64, 7>) {
+    (eval.bias, -(eval.mass_matrix * qd) * kd)
+}
+
+fn select_dofs<const N: usize>(eval: &ArmEval, qd: &SVector<f64, 7>, dofs: &[usize; N]) -> ArmDynamics<N> {
+    ArmDynamics {
+        pose: eval.pose,
+        jacobian_body: SMatrix::<f64, 6, N>::from_fn(|r, c| eval.jacobian_body[(r, dofs[c])]),
+        mass_matrix: SMatrix::<f64, N, N>::from_fn(|r, c| eval.mass_matrix[(dofs[r], dofs[c])]),
+        bias: SVector::<f64, N>::from_fn(|r, _| eval.bias[dofs[r]]),
+        joint_velocity: SVector::<f64, N>::from_fn(|r, _| qd[dofs[r]]),
+    }
+}
+
+fn scatter<const N: usize>(r: &HybridTorques<N>, dofs: &[usize; N]) -> (SVector<f64, 7>, SVector<f64, 7>) {
+    let mut ff = SVector::<f64, 7>::zeros();
+    let mut fb = SVector::<f64, 7>::zeros();
+    for (k, &j) in dofs.iter().enumerate() {
+        ff[j] = r.feedforward[k];
+        fb[j] = r.feedback[k];
+    }
+    (ff, fb)
+}
+
+/// Smallest singular value of a 6×N Jacobian, from the eigenvalues of `J Jᵀ`.
+fn sigma_min<const N: usize>(j: &SMatrix<f64, 6, N>) -> f64 {
+    (j * j.transpose()).symmetric_eigenvalues().min().max(0.0).sqrt()
+}

@@ -1,0 +1,243 @@
+//! Hybrid force/position control in task space (thesis §3.3, eqs. 3.21–3.31; Lynch & Park,
+//! *Modern Robotics*, eq. 11.61), for one arm.
+//!
+//! ```text
+//! τ = J_bᵀ ( P(θ) Λ(θ) (V̇_d + K_p X_e + K_i ∫X_e + K_d V_e)                     eq. 3.29
+//!          + (I − P(θ)) (F_d + K_fp F_e + K_fi ∫F_e) )                          eq. 3.30
+//!     + η-term: g(θ) [+ c(θ, θ̇)]                                               eq. 3.31
+//!     [+ null-space posture torque, 7-DoF arms only]
+//! ```
+//!
+//! Everything is in the fingertip (body) frame, twists `[ω; v]`, wrenches `[m; f]`, and the gain
+//! vectors act element-wise in the same order. The constraint is one row: the fingertip may not
+//! move along the push direction `d` (a world unit vector, ±x), so in the body frame
+//! `A_b = [0 0 0 (Rᵀd)ᵀ]` (eq. 3.27 with the rotation transposed: the thesis multiplies by
+//! `R_sb`, but body-frame components of a world vector are `R_sbᵀ d`).
+//!
+//! `Λ⁻¹ = J_b M⁻¹ J_bᵀ` is used in every formula, which needs no inverse of `J_b` and is the
+//! dynamically consistent task-space inertia for the square 6-DoF arm (where it equals
+//! `J_b⁻ᵀ M J_b⁻¹`, eq. 3.21) and for the redundant 7-DoF arm alike. With a square `J_b`,
+//! `J_bᵀ η = g` (eq. 3.22), so the η-term is added in joint space as `g` directly.
+
+use nalgebra::{Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::model::se3;
+
+/// Gains of the hybrid controller. Vectors are in twist order `[ω; v]`: the first three act on
+/// orientation, the last three on position.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HybridGains {
+    /// K_p, `[ω; v]` order (1/s²). Thesis (§4.2.1): orientation 10000, position 1000.
+    pub kp: [f64; 6],
+    /// K_i, `[ω; v]` order (1/s³). Thesis: 100.
+    pub ki: [f64; 6],
+    /// K_d, `[ω; v]` order (1/s). Thesis: 20.
+    pub kd: [f64; 6],
+    /// K_fp, proportional force gain (1). Thesis: 5.
+    pub kfp: f64,
+    /// K_fi, integral force gain (1/s). Thesis: 1 (fig. 4.4) or 20 (fig. 4.5).
+    pub kfi: f64,
+    /// Damping of the fingertip's velocity along the push direction, inside the force part
+    /// (N·s/m). Not in the thesis (0 there); it softens the impact at first contact.
+    pub force_damping: f64,
+    /// Bound on each component of ∫X_e (anti-windup; rad·s or m·s).
+    pub integral_limit: f64,
+    /// Bound on |∫F_e| (anti-windup; N·s).
+    pub force_integral_limit: f64,
+}
+
+impl HybridGains {
+    /// The gains printed in thesis §4.2.1, read in twist order.
+    pub const THESIS: Self = Self {
+        kp: [10000.0, 10000.0, 10000.0, 1000.0, 1000.0, 1000.0],
+        ki: [100.0; 6],
+        kd: [20.0; 6],
+        kfp: 5.0,
+        kfi: 1.0,
+        force_damping: 0.0,
+        integral_limit: 1.0,
+        force_integral_limit: 1000.0,
+    };
+}
+
+impl Default for HybridGains {
+    /// This project's gains, tuned for a 240 Hz zero-order-hold loop on a stiff contact.
+    ///
+    /// * Motion: ω_n = 40 rad/s, ζ = 0.8 in every direction. The thesis's orientation gain
+    ///   (ω_n = 100 rad/s, ζ = 0.1) is unstable at 240 Hz once the zero-order hold's half-step
+    ///   delay is counted: its wrist oscillates at the Nyquist frequency within 0.5 s.
+    /// * Force: with a one-step delay, proportional force feedback on a stiff contact has a
+    ///   discrete pole at −K_fp, so K_fp must stay below 1 (the thesis's 5 bounces the fingertip
+    ///   off the parcel); the integral term does the tracking, and damping along the push softens
+    ///   the first contact.
+    fn default() -> Self {
+        Self {
+            kp: [1600.0; 6],
+            ki: [2000.0; 6],
+            kd: [64.0; 6],
+            kfp: 0.5,
+            kfi: 20.0,
+            force_damping: 150.0,
+            integral_limit: 0.05,
+            force_integral_limit: 20.0,
+        }
+    }
+}
+
+/// Integrator state of one arm's hybrid controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HybridState {
+    /// ∫X_e dt over the unconstrained directions (body frame).
+    pub pose_integral: Vector6<f64>,
+    /// ∫(f_d − f_measured) dt along the push direction (N·s).
+    pub force_integral: f64,
+}
+
+impl HybridState {
+    /// Reset both integrators (on a phase change).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+}
+
+/// The robot model quantities at the current state, for one arm with `N` joints.
+#[derive(Clone, Copy, Debug)]
+pub struct ArmDynamics<const N: usize> {
+    /// Fingertip pose in the world, T_sb.
+    pub pose: Matrix4<f64>,
+    /// Body Jacobian J_b (6×N, rows `[ω; v]`).
+    pub jacobian_body: SMatrix<f64, 6, N>,
+    /// Mass matrix M(θ) (with the estimated payload, eq. 3.40, when adaptive).
+    pub mass_matrix: SMatrix<f64, N, N>,
+    /// Joint-space bias: g(θ) (eq. 3.41 with payload), plus c(θ, θ̇) when Coriolis is on.
+    pub bias: SVector<f64, N>,
+    /// Joint velocities θ̇.
+    pub joint_velocity: SVector<f64, N>,
+}
+
+/// What one arm is asked to do.
+#[derive(Clone, Copy, Debug)]
+pub struct HybridTarget {
+    /// Desired fingertip pose T_sd (world).
+    pub pose: Matrix4<f64>,
+    /// Desired twist V_d in the desired frame.
+    pub twist: Vector6<f64>,
+    /// Desired twist rate V̇_d in the desired frame.
+    pub twist_rate: Vector6<f64>,
+    /// Push direction d (world unit vector), or `None` for pure motion control (A = 0).
+    pub push_direction: Option<Vector3<f64>>,
+    /// Desired push force along d (N, ≥ 0).
+    pub force: f64,
+    /// Measured normal force at the fingertip (N, ≥ 0).
+    pub measured_force: f64,
+}
+
+/// Joint torques of one arm, split as in thesis §4.2.4.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HybridTorques<const N: usize> {
+    /// τ = τ_ff + τ_fb (+ null-space torque, included in τ only).
+    pub total: SVector<f64, N>,
+    /// Feedforward: `J_bᵀ(P Λ V̇_d + (I−P) F_d) + g`.
+    pub feedforward: SVector<f64, N>,
+    /// Feedback: `J_bᵀ(P Λ (K_p X_e + K_i ∫X_e + K_d V_e) + (I−P)(K_fp F_e + K_fi ∫F_e))`.
+    pub feedback: SVector<f64, N>,
+    /// X_e, the twist from the current to the desired fingertip frame (body frame).
+    pub pose_error: Vector6<f64>,
+}
+
+/// Failure of the hybrid controller's linear algebra.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum HybridError {
+    #[error("the mass matrix is not positive definite")]
+    MassMatrixNotPositiveDefinite,
+    #[error("the task-space inertia is singular (arm at a singularity)")]
+    Singular,
+}
+
+/// The one-row constraint `A_b` for push direction `d` at fingertip rotation `R` (eq. 3.27).
+pub fn constraint_body(rotation: &nalgebra::Matrix3<f64>, push_direction: &Vector3<f64>) -> Vector6<f64> {
+    let d_body = rotation.transpose() * push_direction;
+    Vector6::new(0.0, 0.0, 0.0, d_body.x, d_body.y, d_body.z)
+}
+
+/// `P = I − Aᵀ (A Λ⁻¹ Aᵀ)⁻¹ A Λ⁻¹` for a single constraint row `a` (eq. 3.28).
+pub fn motion_projection(a: &Vector6<f64>, lambda_inv: &Matrix6<f64>) -> Matrix6<f64> {
+    let li_at = lambda_inv * a; // Λ⁻¹ Aᵀ (Λ⁻¹ is symmetric)
+    let denom = a.dot(&li_at);
+    Matrix6::identity() - (a * li_at.transpose()) / denom
+}
+
+/// One step of the hybrid force/position controller for one arm (eqs. 3.29–3.31).
+///
+/// `posture` is an optional joint-space torque for the null space of `J_b` (only has an effect
+/// when `N > 6`); it is projected with the dynamically consistent null-space projector
+/// `I − J_bᵀ J̄ᵀ`, `J̄ = M⁻¹ J_bᵀ Λ`.
+///
+/// # Errors
+/// If `M` is not positive definite or `J_b M⁻¹ J_bᵀ` is singular.
+pub fn hybrid_torques<const N: usize>(
+    gains: &HybridGains,
+    state: &mut HybridState,
+    arm: &ArmDynamics<N>,
+    target: &HybridTarget,
+    posture: Option<&SVector<f64, N>>,
+    h: f64,
+) -> Result<HybridTorques<N>, HybridError> {
+    let jb = &arm.jacobian_body;
+    let chol = arm.mass_matrix.cholesky().ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+    let m_inv_jt: SMatrix<f64, N, 6> = chol.solve(&jb.transpose());
+    let lambda_inv: Matrix6<f64> = jb * m_inv_jt;
+    let lambda = lambda_inv.cholesky().ok_or(HybridError::Singular)?.inverse();
+
+    // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
+    let t_bd = se3::trans_inv(&arm.pose) * target.pose;
+    let pose_error = se3::log_se3(&t_bd);
+    let twist = jb * arm.joint_velocity;
+    let twist_error = se3::adjoint(&t_bd) * target.twist - twist;
+    let twist_rate = se3::adjoint(&t_bd) * target.twist_rate;
+
+    let rotation = se3::rotation(&arm.pose);
+    let a = target.push_direction.map(|d| constraint_body(&rotation, &d));
+
+    // Integrate only what is controlled: the pose error off the constraint, the force error on it.
+    let mut free_error = pose_error;
+    if let Some(a) = &a {
+        free_error -= a * a.dot(&pose_error);
+    }
+    let lim = gains.integral_limit;
+    state.pose_integral = (state.pose_integral + free_error * h).map(|v| v.clamp(-lim, lim));
+
+    let kp = Vector6::from(gains.kp);
+    let ki = Vector6::from(gains.ki);
+    let kd = Vector6::from(gains.kd);
+    let motion_ff = lambda * twist_rate;
+    let motion_fb = lambda
+        * (kp.component_mul(&pose_error) + ki.component_mul(&state.pose_integral) + kd.component_mul(&twist_error));
+
+    let (wrench_ff, wrench_fb) = match &a {
+        None => (motion_ff, motion_fb),
+        Some(a) => {
+            let p = motion_projection(a, &lambda_inv);
+            let force_error = target.force - target.measured_force;
+            let flim = gains.force_integral_limit;
+            state.force_integral = (state.force_integral + force_error * h).clamp(-flim, flim);
+            let push_speed = a.dot(&twist);
+            let f_fb = gains.kfp * force_error + gains.kfi * state.force_integral - gains.force_damping * push_speed;
+            // (I − P) F = F for F along Aᵀ, so the force part needs no projection.
+            (p * motion_ff + a * target.force, p * motion_fb + a * f_fb)
+        }
+    };
+
+    let jt = jb.transpose();
+    let feedforward = jt * wrench_ff + arm.bias;
+    let feedback = jt * wrench_fb;
+    let mut total = feedforward + feedback;
+    if let Some(tau0) = posture {
+        // Dynamically consistent null-space projection: (I − J_bᵀ J̄ᵀ) τ0, J̄ = M⁻¹ J_bᵀ Λ.
+        let jbar = m_inv_jt * lambda;
+        total += tau0 - jt * (jbar.transpose() * tau0);
+    }
+    Ok(HybridTorques { total, feedforward, feedback, pose_error })
+}

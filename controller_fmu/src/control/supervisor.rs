@@ -1,0 +1,207 @@
+//! The episode's phases and its failure detection.
+//!
+//! ```text
+//! PreGrasp ─► Approach ─► Squeeze ─► Carry ─► Release ─► Retreat ─► Done
+//!  joint       task space   force     trajectory  force      task space
+//!  space       A = 0        ramps up  (ch. 3)     ramps down A = 0
+//! ```
+//! Any phase can end in `Failed` with a [`Failure`] reason; the controller then holds the arms
+//! with gravity compensation and damping.
+
+use serde::{Deserialize, Serialize};
+
+/// Durations and distances of the episode's schedule.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Schedule {
+    /// Joint-space move from the start configuration to the pre-grasp pose (s).
+    pub pregrasp_duration: f64,
+    /// Task-space move from the pre-grasp pose to just short of contact (s).
+    pub approach_duration: f64,
+    /// Squeeze on the floor before lifting (s); the force ramps up over its first half.
+    /// The thesis pushes for 1 s before it lifts.
+    pub squeeze_duration: f64,
+    /// Force ramp-down after placing (s).
+    pub release_duration: f64,
+    /// Task-space move away from the placed parcel (s).
+    pub retreat_duration: f64,
+    /// Distance of the pre-grasp (and retreat) fingertip surface from the parcel face (m).
+    pub clearance: f64,
+    /// Gap between fingertip surface and parcel face at the end of the approach (m).
+    pub contact_gap: f64,
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        Self {
+            pregrasp_duration: 1.5,
+            approach_duration: 0.8,
+            squeeze_duration: 1.0,
+            release_duration: 0.4,
+            retreat_duration: 0.6,
+            clearance: 0.06,
+            contact_gap: 0.003,
+        }
+    }
+}
+
+/// Bounds that end an episode as failed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FailureBounds {
+    /// Largest allowed slip of the parcel relative to the fingertips (m, y–z plane).
+    pub max_slip: f64,
+    /// The parcel counts as dropped when it is this far below its reference (m).
+    pub drop_distance: f64,
+    /// At the end, the parcel must be this close to the place position (m).
+    pub place_tolerance: f64,
+}
+
+impl Default for FailureBounds {
+    fn default() -> Self {
+        Self { max_slip: 0.03, drop_distance: 0.08, place_tolerance: 0.05 }
+    }
+}
+
+/// The phase of the episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum Phase {
+    #[default]
+    PreGrasp = 0,
+    Approach = 1,
+    Squeeze = 2,
+    Carry = 3,
+    Release = 4,
+    Retreat = 5,
+    Done = 6,
+    Failed = 7,
+}
+
+impl Phase {
+    /// All phases, in order of their codes.
+    pub const ALL: [Phase; 8] = [
+        Phase::PreGrasp,
+        Phase::Approach,
+        Phase::Squeeze,
+        Phase::Carry,
+        Phase::Release,
+        Phase::Retreat,
+        Phase::Done,
+        Phase::Failed,
+    ];
+
+    /// The phase's numeric code (an FMU output).
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// Snake-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::PreGrasp => "pre_grasp",
+            Phase::Approach => "approach",
+            Phase::Squeeze => "squeeze",
+            Phase::Carry => "carry",
+            Phase::Release => "release",
+            Phase::Retreat => "retreat",
+            Phase::Done => "done",
+            Phase::Failed => "failed",
+        }
+    }
+}
+
+/// Why an episode failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum Failure {
+    /// The parcel fell below its reference by more than the drop distance.
+    Dropped = 1,
+    /// The parcel slipped between the fingertips by more than the bound.
+    Slipped = 2,
+    /// The parcel ended too far from the place position.
+    MissedTarget = 3,
+    /// An input, a model quantity or a torque was not finite, or the arm was singular.
+    Unstable = 4,
+}
+
+impl Failure {
+    /// Snake-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Failure::Dropped => "dropped",
+            Failure::Slipped => "slipped",
+            Failure::MissedTarget => "missed_target",
+            Failure::Unstable => "unstable",
+        }
+    }
+}
+
+/// Start times of each phase, from the schedule and the carry duration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Timeline {
+    /// `starts[k]` is the start of phase `Phase::ALL[k]`, for PreGrasp … Done.
+    pub starts: [f64; 7],
+}
+
+impl Timeline {
+    pub fn new(s: &Schedule, carry_duration: f64) -> Self {
+        let durations = [
+            s.pregrasp_duration,
+            s.approach_duration,
+            s.squeeze_duration,
+            carry_duration,
+            s.release_duration,
+            s.retreat_duration,
+        ];
+        let mut starts = [0.0; 7];
+        for k in 0..6 {
+            starts[k + 1] = starts[k] + durations[k];
+        }
+        Self { starts }
+    }
+
+    /// The scheduled phase at time `t` and the time since it began.
+    pub fn phase_at(&self, t: f64) -> (Phase, f64) {
+        let k = (0..7).rev().find(|&k| t >= self.starts[k]).unwrap_or(0);
+        (Phase::ALL[k], t - self.starts[k])
+    }
+
+    /// Start time of `phase` (Done for `Failed`).
+    pub fn start(&self, phase: Phase) -> f64 {
+        self.starts[(phase.code() as usize).min(6)]
+    }
+
+    /// Duration of `phase` (0 for Done and Failed).
+    pub fn duration(&self, phase: Phase) -> f64 {
+        let k = phase.code() as usize;
+        if k >= 6 { 0.0 } else { self.starts[k + 1] - self.starts[k] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeline_orders_the_phases() {
+        let tl = Timeline::new(&Schedule::default(), 2.0);
+        assert_eq!(tl.phase_at(0.0), (Phase::PreGrasp, 0.0));
+        let carry = tl.start(Phase::Carry);
+        assert!((carry - 3.3).abs() < 1e-12);
+        let (p, since) = tl.phase_at(carry + 0.5);
+        assert_eq!(p, Phase::Carry);
+        assert!((since - 0.5).abs() < 1e-12);
+        assert_eq!(tl.phase_at(1e9).0, Phase::Done);
+        assert!((tl.duration(Phase::Carry) - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn phase_codes_match_their_order() {
+        for (k, p) in Phase::ALL.iter().enumerate() {
+            assert_eq!(p.code() as usize, k);
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! The parcel's reference path in Cartesian space (thesis §4.2.2): pick → lift → place.
+//!
+//! The path is `p(s) = p_pick + (p_place − p_pick)·s + [A·sin(2πks), 0, h·sin(πs)]`, a straight
+//! line from pick to place, lifted by `h` at mid-way, with an optional sine in x (fig. 4.3).
+//! The path parameter follows a quintic time scaling `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`, `τ = t/T`,
+//! so velocity and acceleration are zero at both ends. Velocity and acceleration are analytic
+//! (chain rule), never differenced.
+
+use serde::{Deserialize, Serialize};
+
+/// Where and how the parcel moves.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrajectoryParams {
+    /// Parcel centre at pick, world frame (m). The thesis picks at (0, −0.4, z0).
+    pub pick: [f64; 3],
+    /// Parcel centre at place, world frame (m). The thesis places at (0, +0.4, z0).
+    pub place: [f64; 3],
+    /// Peak lift above the straight pick–place line (m).
+    pub lift_height: f64,
+    /// Duration T of the pick-to-place motion (s); the thesis uses 2, 3 and 4 s.
+    pub duration: f64,
+    /// Amplitude A of the optional sine in x (m), 0 for none (fig. 4.3 uses one).
+    pub sine_x_amplitude: f64,
+    /// Number k of full sine periods in x over the path.
+    pub sine_x_periods: f64,
+}
+
+impl Default for TrajectoryParams {
+    fn default() -> Self {
+        Self {
+            pick: [0.0, -0.4, 0.1],
+            place: [0.0, 0.4, 0.1],
+            lift_height: 0.2,
+            duration: 2.0,
+            sine_x_amplitude: 0.0,
+            sine_x_periods: 1.0,
+        }
+    }
+}
+
+/// Desired parcel position, velocity and acceleration at one instant (world frame).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParcelReference {
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub acceleration: [f64; 3],
+}
+
+/// Quintic time scaling: `(s, ds/dt, d²s/dt²)` at time `t` of a motion of duration `duration`.
+/// Clamped to the end points outside `[0, duration]`.
+pub fn quintic_time_scaling(t: f64, duration: f64) -> (f64, f64, f64) {
+    if t <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    if t >= duration {
+        return (1.0, 0.0, 0.0);
+    }
+    let tau = t / duration;
+    let (t2, t3) = (tau * tau, tau * tau * tau);
+    let s = t3 * (10.0 - 15.0 * tau + 6.0 * t2);
+    let ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2) / duration;
+    let dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2) / (duration * duration);
+    (s, ds, dds)
+}
+
+impl TrajectoryParams {
+    /// The reference at time `t` after the start of the motion.
+    pub fn reference(&self, t: f64) -> ParcelReference {
+        let (s, ds, dds) = quintic_time_scaling(t, self.duration);
+        let (p, dp, ddp) = self.path(s);
+        let mut r = ParcelReference::default();
+        for i in 0..3 {
+            r.position[i] = p[i];
+            r.velocity[i] = dp[i] * ds;
+            r.acceleration[i] = ddp[i] * ds * ds + dp[i] * dds;
+        }
+        r
+    }
+
+    /// `p(s)`, `dp/ds`, `d²p/ds²`.
+    fn path(&self, s: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        use std::f64::consts::PI;
+        let w = 2.0 * PI * self.sine_x_periods;
+        let (a, h) = (self.sine_x_amplitude, self.lift_height);
+        let mut p = [0.0; 3];
+        let mut dp = [0.0; 3];
+        for i in 0..3 {
+            dp[i] = self.place[i] - self.pick[i];
+            p[i] = self.pick[i] + dp[i] * s;
+        }
+        p[0] += a * (w * s).sin();
+        dp[0] += a * w * (w * s).cos();
+        p[2] += h * (PI * s).sin();
+        dp[2] += h * PI * (PI * s).cos();
+        let ddp = [-a * w * w * (w * s).sin(), 0.0, -h * PI * PI * (PI * s).sin()];
+        (p, dp, ddp)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_scaling_hits_its_end_points_at_rest() {
+        assert_eq!(quintic_time_scaling(0.0, 2.0), (0.0, 0.0, 0.0));
+        assert_eq!(quintic_time_scaling(2.0, 2.0), (1.0, 0.0, 0.0));
+        let (s, ds, dds) = quintic_time_scaling(1.0, 2.0);
+        assert!((s - 0.5).abs() < 1e-15);
+        assert!((ds - 30.0 / 16.0 / 2.0).abs() < 1e-12, "peak ds/dt = 15/(8T)");
+        assert!(dds.abs() < 1e-12);
+    }
+
+    #[test]
+    fn velocity_and_acceleration_are_the_derivatives_of_position() {
+        let traj = TrajectoryParams { sine_x_amplitude: 0.05, sine_x_periods: 2.0, ..Default::default() };
+        let d = 1e-5;
+        for k in 1..40 {
+            let t = k as f64 * traj.duration / 40.0;
+            let (r, rp, rm) = (traj.reference(t), traj.reference(t + d), traj.reference(t - d));
+            for i in 0..3 {
+                let v = (rp.position[i] - rm.position[i]) / (2.0 * d);
+                let a = (rp.velocity[i] - rm.velocity[i]) / (2.0 * d);
+                assert!((v - r.velocity[i]).abs() < 1e-7, "v[{i}] at t={t}: {v} vs {}", r.velocity[i]);
+                assert!((a - r.acceleration[i]).abs() < 1e-5, "a[{i}] at t={t}: {a} vs {}", r.acceleration[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn path_starts_at_pick_ends_at_place_and_lifts_at_midway() {
+        let traj = TrajectoryParams::default();
+        assert_eq!(traj.reference(0.0).position, traj.pick);
+        let end = traj.reference(traj.duration).position;
+        for i in 0..3 {
+            assert!((end[i] - traj.place[i]).abs() < 1e-15);
+        }
+        let mid = traj.reference(traj.duration / 2.0).position;
+        assert!((mid[2] - (0.1 + 0.2)).abs() < 1e-12);
+        assert!(mid[1].abs() < 1e-12);
+    }
+}

@@ -1,0 +1,4 @@
+//! parcel-lift: the co-simulation master and what the CLI is built from.
+
+pub mod master;
+pub mod record;
