@@ -55,6 +55,7 @@ pub fn for_each_column(s: &Sample, mut f: impl FnMut(&dyn Fn(&mut String), f64))
     f(&|w| w.push_str("force_internal"), o.force_internal);
     f(&|w| w.push_str("force_external"), o.force_external);
     f(&|w| w.push_str("slip"), o.slip);
+    f(&|w| w.push_str("parcel_link_contacts"), s.sensors.parcel_link_contacts as f64);
 }
 
 /// The time series as CSV text; numbers in Rust's shortest round-trip form, so equal runs give

@@ -35,6 +35,8 @@ pub struct SceneIndices {
     pub parcel_body: usize,
     /// Parcel box geom id.
     pub parcel_geom: usize,
+    /// Floor plane geom id.
+    pub floor_geom: usize,
     /// `qpos` address of the parcel's free joint (position, then quaternion w x y z).
     pub parcel_qpos: usize,
     /// `qvel` address of the parcel's free joint (linear velocity of the body origin in world
@@ -73,6 +75,7 @@ impl SceneIndices {
             arms: arms.try_into().expect("two arms"),
             parcel_body: id(MjtObjBase::mjOBJ_BODY, PARCEL)?,
             parcel_geom: id(MjtObjBase::mjOBJ_GEOM, PARCEL)?,
+            floor_geom: id(MjtObjBase::mjOBJ_GEOM, mjcf::FLOOR)?,
             parcel_qpos: model.jnt_qposadr()[free] as usize,
             parcel_dof: model.jnt_dofadr()[free] as usize,
         })
@@ -272,6 +275,22 @@ impl MujocoPlant {
             .sum()
     }
 
+    /// Contacts between the parcel and any geom but the fingertips and the floor.
+    fn parcel_link_contacts(&self) -> usize {
+        let parcel = self.idx.parcel_geom as i32;
+        let tips = self.idx.arms.each_ref().map(|a| a.fingertip_geom as i32);
+        let floor = self.idx.floor_geom as i32;
+        self.data
+            .contact()
+            .iter()
+            .filter(|c| c.geom[0] == parcel || c.geom[1] == parcel)
+            .filter(|c| {
+                let other = if c.geom[0] == parcel { c.geom[1] } else { c.geom[0] };
+                other != floor && !tips.contains(&other)
+            })
+            .count()
+    }
+
     /// Resets the data to the start keyframe and recomputes everything derived.
     fn restart(&mut self) {
         self.data.reset_keyframe(0).expect("generated scene has a start keyframe");
@@ -413,6 +432,7 @@ impl Plant for MujocoPlant {
             parcel_twist: [w[0], w[1], w[2], qvel[pd], qvel[pd + 1], qvel[pd + 2]],
             tau_applied: self.applied,
             tau_clipped: self.clipped,
+            parcel_link_contacts: self.parcel_link_contacts(),
         }
     }
 }

@@ -221,6 +221,9 @@ pub struct Sensors {
     pub tau_applied: [[f64; N_JOINTS]; N_ARMS],
     /// Per joint: whether the commanded torque exceeded the limit and was clipped.
     pub tau_clipped: [[bool; N_JOINTS]; N_ARMS],
+    /// Number of contacts between the parcel and an arm's links (not its fingertip): a
+    /// collision the task should never make.
+    pub parcel_link_contacts: usize,
 }
 
 impl Sensors {

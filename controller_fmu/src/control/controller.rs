@@ -236,7 +236,11 @@ impl Controller {
         what: &'static str,
     ) -> Result<SVector<f64, 7>, ParamError> {
         let mut last = None;
-        for seed in ELBOW_UP_SEEDS {
+        // A1 turned toward the target, the rest from the table.
+        let target_base = se3::trans_inv(self.models[arm].base_pose()) * target_world;
+        let a1 = target_base[(1, 3)].atan2(target_base[(0, 3)]);
+        for mut seed in ELBOW_UP_SEEDS {
+            seed[0] = a1;
             match self.solve_ik(arm, target_world, &SVector::from(seed), parameter, what) {
                 Ok(q) => return Ok(q),
                 Err(e) => last = Some(e),
@@ -460,12 +464,21 @@ impl Controller {
             let start = self.arms[arm].segment_start;
             Some(straight_line_target(&start, &goal, since, duration))
         };
+        // Away from the placed parcel, translation only: the tool keeps its orientation.
+        let retreat = |duration: f64| {
+            let start = self.arms[arm].segment_start;
+            let mut goal = self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch);
+            goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(&start));
+            goal[(1, 3)] = start[(1, 3)];
+            goal[(2, 3)] = start[(2, 3)];
+            Some(straight_line_target(&start, &goal, since, duration))
+        };
         let duration = self.timeline.duration(phase);
         match phase {
             Phase::PreGrasp => None,
             Phase::Approach => free(self.fingertip_target(arm, traj.pick, sched.contact_gap, p.tool_pitch), duration),
-            Phase::Retreat => free(self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch), duration),
-            Phase::Done => free(self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch), 0.0),
+            Phase::Retreat => retreat(duration),
+            Phase::Done => retreat(0.0),
             Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
                 let push = self.push[arm];
                 let r = p.fingertip_radius;
@@ -552,9 +565,19 @@ impl Controller {
                 out.pose_error[arm] = r.pose_error.into();
                 out.sigma_min[arm] = sigma_min(&dynamics.jacobian_body);
                 let (mut ff, mut fb) = scatter(&r, &LOCKED_A3_DOFS);
-                // A3 held at 0 by a joint PD with gravity compensation.
+                // A3 held at 0: its torque carries the reaction of the other joints' commanded
+                // accelerations, M_3j θ̈_j with θ̈ = M₆⁻¹(τ₆ − b₆), so that A3 does not move
+                // even above the PD's bandwidth (a PD alone lets the arm's effective inertia
+                // drop by the A3 coupling, and the 240 Hz loop then rings), plus a PD on its
+                // residual angle.
+                let qdd = dynamics
+                    .mass_matrix
+                    .cholesky()
+                    .ok_or(super::hybrid::HybridError::MassMatrixNotPositiveDefinite)?
+                    .solve(&(r.total - dynamics.bias));
+                let (qdd_ff, _) = scatter_vector(&qdd, &LOCKED_A3_DOFS);
                 let j = self.params.joint;
-                ff[A3] = eval.bias[A3];
+                ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd_ff)[0];
                 fb[A3] = eval.mass_matrix[(A3, A3)] * (-j.kp * q[A3] - j.kd * qd[A3]);
                 Ok((ff, fb))
             }
@@ -644,13 +667,15 @@ fn rot_z_pi() -> Matrix3<f64> {
     Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0)
 }
 
-/// Seeds for the inverse kinematics of the pre-grasp pose: elbow up, reaching forward and down,
-/// from near to far; the first that converges wins.
-const ELBOW_UP_SEEDS: [[f64; 7]; 4] = [
+/// Seeds for the inverse kinematics of the pre-grasp pose (A1 is replaced by the direction of
+/// the target): elbow up, reaching forward and down; the first that converges wins.
+const ELBOW_UP_SEEDS: [[f64; 7]; 6] = [
     [0.0, 0.7, 0.0, -1.4, 0.0, 1.0, 0.0],
     [0.0, 1.0, 0.0, -2.0, 0.0, 1.5, 0.0],
     [0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0],
     [0.0, 1.5, 0.0, -0.8, 0.0, 1.0, 0.0],
+    [0.0, 0.5, 0.0, -1.8, 0.0, 0.5, 0.0],
+    [0.0, 0.3, 0.0, -2.0, 0.0, 0.2, 0.0],
 ];
 
 fn smooth_ramp(x: f64) -> f64 {
@@ -701,6 +726,15 @@ fn scatter<const N: usize>(r: &HybridTorques<N>, dofs: &[usize; N]) -> (SVector<
         fb[j] = r.feedback[k];
     }
     (ff, fb)
+}
+
+/// A 6-vector over `dofs` as a 7-vector with zeros elsewhere (and the zero vector).
+fn scatter_vector<const N: usize>(v: &SVector<f64, N>, dofs: &[usize; N]) -> (SVector<f64, 7>, SVector<f64, 7>) {
+    let mut out = SVector::<f64, 7>::zeros();
+    for (k, &j) in dofs.iter().enumerate() {
+        out[j] = v[k];
+    }
+    (out, SVector::zeros())
 }
 
 /// Smallest singular value of a 6×N Jacobian, from the eigenvalues of `J Jᵀ`.

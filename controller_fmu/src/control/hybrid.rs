@@ -65,7 +65,11 @@ impl HybridGains {
 impl Default for HybridGains {
     /// This project's gains, tuned for a 240 Hz zero-order-hold loop on a stiff contact.
     ///
-    /// * Motion: ω_n = 40 rad/s, ζ = 0.8 in every direction. The thesis's orientation gain
+    /// * Motion: ω_n = 40 rad/s, ζ = 0.8 in every direction but the spin about the tool axis
+    ///   (body z): there the model sees only A7 and the tool (about 1e-3 kg·m²), while the real
+    ///   load includes the parcel through torsional friction, so that axis gets ω_n = 100 rad/s,
+    ///   ζ = 0.8 (with the common gains the spin error reaches 0.3 rad and turns the parcel by
+    ///   16° about the contact axis). The thesis's orientation gain
     ///   (ω_n = 100 rad/s, ζ = 0.1) is unstable at 240 Hz once the zero-order hold's half-step
     ///   delay is counted: its wrist oscillates at the Nyquist frequency within 0.5 s.
     /// * Force: with a one-step delay, proportional force feedback on a stiff contact has a
@@ -74,13 +78,13 @@ impl Default for HybridGains {
     ///   the first contact.
     fn default() -> Self {
         Self {
-            kp: [1600.0; 6],
-            ki: [2000.0; 6],
-            kd: [64.0; 6],
+            kp: [1600.0, 1600.0, 10000.0, 1600.0, 1600.0, 1600.0],
+            ki: [400.0; 6],
+            kd: [64.0, 64.0, 160.0, 64.0, 64.0, 64.0],
             kfp: 0.5,
             kfi: 20.0,
             force_damping: 150.0,
-            integral_limit: 0.05,
+            integral_limit: 0.02,
             force_integral_limit: 20.0,
         }
     }
