@@ -1,4 +1,6 @@
 //! parcel-lift: the co-simulation master and what the CLI is built from.
 
+pub mod error;
+pub mod inspect;
 pub mod master;
 pub mod record;
