@@ -70,7 +70,7 @@ pub struct Report {
 pub fn run(args: &InspectArgs) -> Result<()> {
     let report = report(args)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", human(args, &report));
     }
