@@ -31,6 +31,8 @@ enum Command {
         #[arg(long, default_value = "scene.xml")]
         out: PathBuf,
     },
+    /// Print the robot model at one configuration: FK, body Jacobian, M, g, c, Λ.
+    Inspect(parcel_lift::inspect::InspectArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -105,16 +107,15 @@ struct RunArgs {
     json: bool,
 }
 
-/// Errors of the user's input: exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-struct InputError(String);
+// Errors of the user's input: exit code 2.
+use parcel_lift::error::InputError;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::Scene { scenario, out } => write_scene(scenario, out),
+        Command::Inspect(args) => parcel_lift::inspect::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
