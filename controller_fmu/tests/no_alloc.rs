@@ -1,45 +1,11 @@
-//! The per-configuration model calls do not allocate: counted by a global allocator that tallies
-//! the allocations of the current thread (so the test harness's other threads do not interfere).
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! The per-configuration model calls do not allocate (counted by the allocator in `support/`).
 
 use controller_fmu::model::{Arm, ChainMode, IkOptions};
 use nalgebra::{SVector, Vector6};
 
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-// SAFETY: forwards every call unchanged to the system allocator; the counter is a const-initialised
-// thread-local Cell, which does not allocate.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract, passed on as is.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        // SAFETY: as for `alloc` and `dealloc`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: CountingAllocator = CountingAllocator;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 /// Calls every per-θ quantity and returns a checksum so nothing is optimised away.
 fn exercise<const N: usize>(arm: &Arm<N>, theta: &SVector<f64, N>) -> f64 {

@@ -19,6 +19,8 @@ pub const LOCKED_A3_DOFS: [usize; 6] = [0, 1, 3, 4, 5, 6];
 const FULL_DOFS: [usize; 7] = [0, 1, 2, 3, 4, 5, 6];
 /// Index of A3.
 const A3: usize = 2;
+/// Height above its rest position at which the parcel counts as lifted off the floor (m).
+const LIFT_OFF_HEIGHT: f64 = 0.003;
 /// Points along the carry at which `Controller::new` checks the reach.
 const REACH_SAMPLES: usize = 8;
 
@@ -97,10 +99,6 @@ struct ArmEval {
     /// The arm alone: M_robot(θ) and g_robot(θ) (+ c), for the estimator (eq. 3.38).
     mass_matrix_robot: SMatrix<f64, 7, 7>,
     bias_robot: SVector<f64, 7>,
-    /// `J_bᵀ G_p J_b` of a unit point mass at the fingertip (eq. 3.35–3.36).
-    payload_inertia: SMatrix<f64, 7, 7>,
-    /// Unit-mass point-payload gravity g_1(θ) (eq. 3.38).
-    gravity_unit_payload: SVector<f64, 7>,
 }
 
 /// Per-arm state that persists between steps.
@@ -116,9 +114,10 @@ struct ArmState {
     carry_rotation: Matrix3<f64>,
     /// Joint configuration at the start of the episode.
     start_q: SVector<f64, 7>,
-    /// Last output torque and velocity, for the estimator.
+    /// Last output torque, joint velocity and fingertip velocity (world), for the estimator.
     last_tau: SVector<f64, 7>,
     last_qd: SVector<f64, 7>,
+    last_tip_velocity: Vector3<f64>,
 }
 
 /// The controller of both arms.
@@ -283,7 +282,8 @@ impl Controller {
         }
         let mass_matrix_robot = *state.mass_matrix();
         let payload_inertia = state.payload_mass_matrix();
-        let gravity_unit_payload = state.payload_gravity_forces(); // g_1(θ), eq. 3.38
+        // g_1(θ) (eq. 3.38): the weight of a unit mass hanging on the fingertip at the contact.
+        let gravity_unit_payload = self.payload_regressor(arm, kin.jacobian_body(), kin.pose_world(), &-Vector3::from(self.params.gravity));
         let inertia_payload = if self.params.estimator.payload_inertia { payload } else { 0.0 };
         ArmEval {
             pose: *kin.pose_world(),
@@ -292,9 +292,26 @@ impl Controller {
             bias: bias_robot + gravity_unit_payload * payload,                  // eq. 3.41
             mass_matrix_robot,
             bias_robot,
-            payload_inertia,
-            gravity_unit_payload,
         }
+    }
+
+    /// Joint torques per kilogram of parcel carried at the contact: `J_bᵀ [c × f; f]` with
+    /// `f = Rᵀ(a − g)` the force per unit mass the fingertip applies to hold and accelerate it
+    /// (`accel_minus_gravity` = a − g, world) and `c = r d_b` the contact point in the fingertip
+    /// frame. The thesis's point mass at the fingertip centre (eqs. 3.36, 3.38) drops the moment
+    /// `c × f` of the friction force about the centre (r·m g ≈ 1 N·m for 2.5 kg), which biases
+    /// m̂ by about 7 %.
+    fn payload_regressor(
+        &self,
+        arm: usize,
+        jacobian_body: &SMatrix<f64, 6, 7>,
+        pose_world: &Matrix4<f64>,
+        accel_minus_gravity: &Vector3<f64>,
+    ) -> SVector<f64, 7> {
+        let rt = se3::rotation(pose_world).transpose();
+        let f = rt * accel_minus_gravity;
+        let contact = rt * self.push[arm] * self.params.fingertip_radius;
+        jacobian_body.transpose() * se3::stack(&contact.cross(&f), &f)
     }
 
     /// One control step of length `h`.
@@ -387,6 +404,7 @@ impl Controller {
                 Err(_) => self.fail(Failure::Unstable),
             }
             self.arms[arm].last_qd = qd[arm];
+            self.arms[arm].last_tip_velocity = fingertip_velocity_world(eval, &qd[arm]);
         }
 
         if phase == Phase::Done && self.failure.is_none() {
@@ -595,23 +613,29 @@ impl Controller {
     }
 
     /// The adaptive estimator (eqs. 3.38, 3.39/4.1), gated on the parcel being lifted and
-    /// squeezed: it runs only while the parcel is clear of the floor, both fingertips carry at
-    /// least half their desired force, and the carry is between 10 % and 90 % of its duration
-    /// (at lift-off and touch-down the residual holds the floor's reaction, not the mass).
+    /// squeezed: it runs only while the parcel is clear of the floor (by `LIFT_OFF_HEIGHT`),
+    /// both fingertips push at least a quarter of the squeeze mass in newtons, and the carry is
+    /// not in its last 10 % (before touch-down, when the floor takes over part of the load and
+    /// the residual would hold the floor's reaction); frozen after that.
     fn estimate_mass(&mut self, evals: &[ArmEval; 2], _q: &[SVector<f64, 7>; 2], qd: &[SVector<f64, 7>; 2], inputs: &Inputs, h: f64, out: &mut Outputs) {
         let p = &self.params;
         let t_carry = inputs.time - self.timeline.start(Phase::Carry);
         let (s, _, _) = quintic_time_scaling(t_carry, p.trajectory.duration);
-        let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + 0.01;
+        let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + LIFT_OFF_HEIGHT;
         let squeezed = inputs.normal_force.iter().all(|&f| f > 0.25 * p.squeeze_mass_kg);
-        let gate = lifted && squeezed && (0.1..=0.9).contains(&s);
+        let gate = lifted && squeezed && s <= 0.9;
         for arm in 0..2 {
             let e = &evals[arm];
             let qdd = (qd[arm] - self.arms[arm].last_qd) / h;
-            let a = constraint_body(&se3::rotation(&e.pose), &self.push[arm]);
+            let rotation = se3::rotation(&e.pose);
+            let a = constraint_body(&rotation, &self.push[arm]);
             let f_tip = a * inputs.normal_force[arm];
             let residual = self.arms[arm].last_tau - e.bias_robot - e.jacobian_body.transpose() * f_tip - e.mass_matrix_robot * qdd;
-            let regressor = e.payload_inertia * qdd + e.gravity_unit_payload;
+            // φ = J_vᵀ Rᵀ (a_tip − g): the payload's inertia and weight (eq. 3.38), with the tip's
+            // acceleration differenced from its velocity rather than taken as J_v θ̈, which
+            // drops J̇θ̇ (4 % of m̂ at the 2 s trajectory's turns).
+            let tip_accel = (fingertip_velocity_world(e, &qd[arm]) - self.arms[arm].last_tip_velocity) / h;
+            let regressor = self.payload_regressor(arm, &e.jacobian_body, &e.pose, &(tip_accel - Vector3::from(p.gravity)));
             let (r, phi): ([f64; 7], [f64; 7]) = (residual.into(), regressor.into());
             for j in 0..7 {
                 out.mass_estimate_joint[arm][j] = if phi[j] != 0.0 { r[j] / phi[j] } else { f64::NAN };

@@ -1,0 +1,101 @@
+//! Whole pick-and-place episodes on the MuJoCo plant through the native controller (thesis
+//! §4.2–4.4 at the default 2 s trajectory), asserting the headline numbers.
+
+use controller_fmu::control::{Controller, Phase};
+use mujoco_plant::MujocoPlant;
+use parcel_lift::master::{Episode, NativeBackend, Scenario, run_episode};
+use parcel_lift::record::timeseries_csv;
+
+fn scenario(mass: f64, size: f64, adaptive: bool) -> Scenario {
+    let mut sc = Scenario::default();
+    sc.scene.parcel_mass = mass;
+    sc.scene.parcel_size = [size; 3];
+    sc.controller.estimator.adaptive = adaptive;
+    sc.consistent()
+}
+
+fn run(sc: &Scenario) -> Episode {
+    let controller = Controller::new(sc.controller).expect("valid parameters");
+    let mut plant = MujocoPlant::new(&sc.scene).expect("valid scene");
+    run_episode(&mut plant, &mut NativeBackend(controller), sc).expect("episode runs")
+}
+
+#[test]
+fn five_kilograms_adaptive_meets_the_targets() {
+    let e = run(&scenario(5.0, 0.2, true));
+    let s = &e.summary;
+    eprintln!("{s:#?}");
+    assert!(s.success, "{:?}", s.failure);
+    assert!(s.final_position_error_m < 0.02, "final error {}", s.final_position_error_m);
+    assert!(s.position_mse_m2 < 1e-4, "carry MSE {}", s.position_mse_m2);
+    assert!((s.mass_estimate_kg - 5.0).abs() < 0.05 * 5.0, "m̂ = {}", s.mass_estimate_kg);
+    assert!(s.max_slip_m < 0.01, "slip {}", s.max_slip_m);
+    assert!(s.max_force_tracking_error_rel < 0.10, "force tracking {}", s.max_force_tracking_error_rel);
+    // Both fingertips squeezed through the whole carry.
+    let carry = e.samples.iter().filter(|x| x.outputs.phase == Phase::Carry);
+    assert!(carry.clone().count() > 400);
+    assert!(carry.into_iter().all(|x| x.inputs.normal_force.iter().all(|&f| f > 20.0)));
+}
+
+#[test]
+fn adaptive_tracks_better_than_non_adaptive() {
+    // Thesis table 4.2: the estimate in the model lowers the carry MSE.
+    let adaptive = run(&scenario(5.0, 0.2, true)).summary;
+    let fixed = run(&scenario(5.0, 0.2, false)).summary;
+    assert!(fixed.success, "{:?}", fixed.failure);
+    assert!(
+        fixed.position_mse_m2 > adaptive.position_mse_m2,
+        "non-adaptive {} vs adaptive {}",
+        fixed.position_mse_m2,
+        adaptive.position_mse_m2
+    );
+}
+
+#[test]
+fn light_and_heavy_large_parcels_succeed() {
+    for mass in [1.0, 7.0] {
+        let s = run(&scenario(mass, 0.3, true)).summary;
+        assert!(s.success, "{mass} kg: {:?}, final error {}", s.failure, s.final_position_error_m);
+        assert!((s.mass_estimate_kg - mass).abs() < 0.1 * mass, "{mass} kg: m̂ = {}", s.mass_estimate_kg);
+    }
+}
+
+#[test]
+fn both_arms_push_toward_the_parcel_and_hold_it_in_x() {
+    let e = run(&scenario(5.0, 0.2, true));
+    let squeeze: Vec<_> = e.samples.iter().filter(|x| x.outputs.phase == Phase::Squeeze).collect();
+    let end = squeeze.last().expect("a squeeze phase");
+    // The desired push is reached by both arms, and the parcel, squeezed from both sides, stays put.
+    for arm in 0..2 {
+        let (f, want) = (end.inputs.normal_force[arm], end.outputs.force_desired[arm]);
+        assert!(f > 0.9 * want && want > 30.0, "arm {}: {f} N of {want} N", arm + 1);
+    }
+    assert!(end.inputs.parcel_position[0].abs() < 1e-3, "parcel x {}", end.inputs.parcel_position[0]);
+    // Arm 1 (at −x) is left of the parcel, arm 2 right of it.
+    assert!(end.outputs.fingertip_position[0][0] < -0.1 && end.outputs.fingertip_position[1][0] > 0.1);
+}
+
+#[test]
+fn the_parcel_follows_a_sine_in_x() {
+    // Fig. 4.3 and the sign of the x loop (eqs. 3.5–3.8): a positive error x_d − x must push
+    // the parcel toward +x, so the parcel follows a sine in x with a small lag.
+    let mut sc = scenario(3.0, 0.2, true);
+    sc.controller.trajectory.sine_x_amplitude = 0.03;
+    let e = run(&sc);
+    assert!(e.summary.success, "{:?}", e.summary.failure);
+    let carry: Vec<_> = e.samples.iter().filter(|x| x.outputs.phase == Phase::Carry).collect();
+    let peak = carry.iter().max_by(|a, b| a.outputs.parcel_desired[0].total_cmp(&b.outputs.parcel_desired[0])).unwrap();
+    assert!(peak.outputs.parcel_desired[0] > 0.025);
+    assert!(peak.inputs.parcel_position[0] > 0.02, "parcel x {} at the sine's peak", peak.inputs.parcel_position[0]);
+    let worst = carry.iter().map(|x| (x.inputs.parcel_position[0] - x.outputs.parcel_desired[0]).abs()).fold(0.0, f64::max);
+    assert!(worst < 0.01, "x tracking error up to {worst} m");
+}
+
+#[test]
+fn episodes_are_deterministic() {
+    let sc = scenario(5.0, 0.2, true);
+    let (a, b) = (run(&sc), run(&sc));
+    let (csv_a, csv_b) = (timeseries_csv(&a.samples), timeseries_csv(&b.samples));
+    assert!(csv_a.len() > 100_000);
+    assert!(csv_a == csv_b, "two runs of one scenario differ");
+}
