@@ -4,3 +4,4 @@ pub mod error;
 pub mod inspect;
 pub mod master;
 pub mod record;
+pub mod plot;

@@ -70,22 +70,22 @@ struct RunArgs {
     #[arg(long, value_enum)]
     preset: Option<Preset>,
     /// Parcel mass (kg).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     mass: Option<f64>,
     /// Parcel size (m): one value for a cube, or x,y,z.
-    #[arg(long, value_delimiter = ',', num_args = 1..=3)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     size: Option<Vec<f64>>,
     /// Parcel centre-of-mass offset from its centre (m): x,y,z.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     com: Option<Vec<f64>>,
     /// Parcel start x (m); it is picked at (x, -0.4).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     start_x: Option<f64>,
     /// Duration of the pick-to-place trajectory (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Friction coefficient between fingertip and parcel.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     mu: Option<f64>,
     /// Adaptive mass estimation in the model (eqs. 3.40–3.41).
     #[arg(long, value_enum)]
@@ -96,8 +96,9 @@ struct RunArgs {
     /// Joints of the task-space controller: A3 locked (thesis) or all seven.
     #[arg(long, value_enum)]
     chain: Option<Chain>,
-    /// Control (communication) rate (Hz); the thesis's is 240.
-    #[arg(long)]
+    /// Control (communication) rate (Hz); the thesis's is 240. The physics timestep (1/960 s)
+    /// must divide the control step.
+    #[arg(long, allow_negative_numbers = true)]
     control_rate: Option<f64>,
     /// Output folder.
     #[arg(long, default_value = "out/run")]
@@ -147,8 +148,10 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
         Some([x, y, z]) => s.parcel_size = [*x, *y, *z],
         Some(_) => bail!(InputError("--size takes one value or three (x,y,z)".into())),
     }
-    if let Some(c) = args.com.as_deref() {
-        s.parcel_com_offset = [c[0], c[1], c[2]];
+    match args.com.as_deref() {
+        None => {}
+        Some([x, y, z]) => s.parcel_com_offset = [*x, *y, *z],
+        Some(_) => bail!(InputError("--com takes three values (x,y,z)".into())),
     }
     if let Some(x) = args.start_x {
         s.parcel_start_xy[0] = x;
@@ -184,6 +187,12 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
     let sc = sc.consistent();
     sc.scene.validate().map_err(|e| InputError(e.to_string()))?;
     sc.controller.validate().map_err(|e| InputError(e.to_string()))?;
+    plant_api::substeps(sc.controller.control_step, sc.scene.timestep).map_err(|_| {
+        InputError(format!(
+            "the control step {} s is not a whole number of physics timesteps ({} s)",
+            sc.controller.control_step, sc.scene.timestep
+        ))
+    })?;
     Ok(sc)
 }
 
@@ -211,7 +220,7 @@ fn run(args: RunArgs) -> Result<()> {
         if let Some(f) = &s.failure {
             println!("failure: {f}");
         }
-        println!("wrote {}/timeseries.csv and summary.json", args.out.display());
+        println!("wrote {}/timeseries.csv, summary.json and tracking.png", args.out.display());
     }
     Ok(())
 }

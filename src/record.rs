@@ -81,7 +81,37 @@ pub fn timeseries_csv(samples: &[Sample]) -> String {
     out
 }
 
-/// Write `timeseries.csv` and `summary.json` into `dir`.
+/// Fig. 4.2: desired and actual parcel position over the episode, one panel per axis.
+///
+/// # Errors
+/// If the PNG cannot be written.
+pub fn write_tracking_png(path: &Path, samples: &[Sample]) -> Result<()> {
+    use crate::plot::{PALETTE, Panel, Series, write_png};
+    let panels: Vec<Panel> = (0..3)
+        .map(|k| Panel {
+            title: ["parcel x (pushing axis)", "parcel y (transport)", "parcel z (height)"][k],
+            x_label: "time (s)",
+            y_label: ["x (m)", "y (m)", "z (m)"][k],
+            series: vec![
+                Series {
+                    label: "actual",
+                    points: samples.iter().map(|s| (s.inputs.time, s.inputs.parcel_position[k])).collect(),
+                    color: PALETTE[0],
+                    dashed: false,
+                },
+                Series {
+                    label: "desired",
+                    points: samples.iter().map(|s| (s.inputs.time, s.outputs.parcel_desired[k])).collect(),
+                    color: PALETTE[1],
+                    dashed: true,
+                },
+            ],
+        })
+        .collect();
+    write_png(path, &panels)
+}
+
+/// Write `timeseries.csv`, `summary.json` and `tracking.png` into `dir`.
 ///
 /// # Errors
 /// If `dir` cannot be created or written.
@@ -92,5 +122,6 @@ pub fn write_episode(dir: &Path, episode: &Episode) -> Result<()> {
     let json = dir.join("summary.json");
     fs::write(&json, serde_json::to_string_pretty(&episode.summary)? + "\n")
         .with_context(|| format!("cannot write {}", json.display()))?;
+    write_tracking_png(&dir.join("tracking.png"), &episode.samples)?;
     Ok(())
 }
