@@ -43,23 +43,75 @@ fn main() -> ExitCode {
     }
 }
 
-/// The README's test command: everything a clean clone needs, then every test.
+/// The README's test command: everything a clean clone needs, then every test. Ends with one
+/// line `xtask test: N passed, M failed` totalling every test binary's result.
 fn run_tests() -> Result<()> {
     setup::run()?;
-    cargo(&["test", "--workspace", "--all-targets"])?;
-    cargo(&["test", "--workspace", "--doc"])?;
-    Ok(())
+    let mut tally = Tally::default();
+    let result = cargo_test(&["test", "--workspace", "--all-targets"], &mut tally)
+        .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &mut tally));
+    println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
+    result
 }
 
-fn cargo(args: &[&str]) -> Result<()> {
+/// Passed and failed tests, summed over cargo's `test result:` lines.
+#[derive(Default)]
+struct Tally {
+    passed: u64,
+    failed: u64,
+}
+
+impl Tally {
+    /// Add a line like `test result: ok. 63 passed; 0 failed; 0 ignored; …`.
+    fn add(&mut self, line: &str) {
+        let Some(rest) = line.strip_prefix("test result: ") else { return };
+        for part in rest.split(|c| c == ';' || c == '.') {
+            let mut words = part.split_whitespace();
+            if let (Some(n), Some(what)) = (words.next().and_then(|w| w.parse::<u64>().ok()), words.next()) {
+                match what {
+                    "passed" => self.passed += n,
+                    "failed" => self.failed += n,
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// Run `cargo <args>`, passing its output through and tallying its test results.
+fn cargo_test(args: &[&str], tally: &mut Tally) -> Result<()> {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(&cargo)
+    let mut child = Command::new(&cargo)
         .args(args)
         .current_dir(setup::workspace_root())
-        .status()
+        .stdout(Stdio::piped())
+        .spawn()
         .with_context(|| format!("could not start `{cargo}`"))?;
+    let stdout = child.stdout.take().expect("stdout is piped");
+    for line in BufReader::new(stdout).lines() {
+        let line = line?;
+        println!("{line}");
+        tally.add(&line);
+    }
+    let status = child.wait()?;
     if !status.success() {
         bail!("`cargo {}` failed ({status})", args.join(" "));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Tally;
+
+    #[test]
+    fn tally_sums_cargo_result_lines() {
+        let mut t = Tally::default();
+        t.add("test result: ok. 63 passed; 0 failed; 0 ignored; 0 measured; 0 filtered out; finished in 0.25s");
+        t.add("test result: FAILED. 4 passed; 2 failed; 0 ignored; 0 measured; 0 filtered out; finished in 0.79s");
+        t.add("running 3 tests");
+        assert_eq!((t.passed, t.failed), (67, 2));
+    }
 }
