@@ -5,3 +5,4 @@ pub mod inspect;
 pub mod master;
 pub mod record;
 pub mod plot;
+pub mod experiments;

@@ -22,6 +22,8 @@ struct Cli {
 enum Command {
     /// Run one pick-and-place episode and write its time series, summary and plot.
     Run(RunArgs),
+    /// Run a chapter 4 experiment of the thesis and write its numbers beside the thesis's.
+    Experiment(ExperimentArgs),
     /// Write the generated MuJoCo scene (MJCF) of a scenario.
     Scene {
         /// Scenario file (TOML); defaults otherwise.
@@ -33,6 +35,42 @@ enum Command {
     },
     /// Print the robot model at one configuration: FK, body Jacobian, M, g, c, Λ.
     Inspect(parcel_lift::inspect::InspectArgs),
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum ExperimentName {
+    /// Table 4.3: mass × size grid.
+    #[value(name = "table-4.3")]
+    Table43,
+    /// Table 4.4: displaced centre of mass.
+    #[value(name = "table-4.4")]
+    Table44,
+    /// Table 4.5: start x off the centre plane.
+    #[value(name = "table-4.5")]
+    Table45,
+    /// Table 4.6: failed cells again with a 4 s trajectory.
+    #[value(name = "table-4.6")]
+    Table46,
+    /// Tables 4.7–4.10: joint velocity and torque maxima against the datasheet.
+    JointLimits,
+    /// All of the above.
+    Tables,
+}
+
+#[derive(clap::Args)]
+struct ExperimentArgs {
+    /// Which experiment.
+    #[arg(value_enum)]
+    name: ExperimentName,
+    /// Output folder; each experiment writes into a subfolder named after it.
+    #[arg(long, default_value = "out/experiments")]
+    out: PathBuf,
+    /// Parallel episodes (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Skip the cells an earlier, interrupted run already finished.
+    #[arg(long)]
+    resume: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -115,6 +153,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
+        Command::Experiment(args) => experiment(args),
         Command::Scene { scenario, out } => write_scene(scenario, out),
         Command::Inspect(args) => parcel_lift::inspect::run(&args),
     };
@@ -222,6 +261,33 @@ fn run(args: RunArgs) -> Result<()> {
         }
         println!("wrote {}/timeseries.csv, summary.json and tracking.png", args.out.display());
     }
+    Ok(())
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use parcel_lift::experiments::{self as ex, GridOptions, Variant};
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        bail!(InputError("--jobs must be at least 1".into()));
+    }
+    let opts = GridOptions { out: &args.out, jobs, resume: args.resume };
+    let grids: [(ExperimentName, &str, &[ex::Cell]); 4] = [
+        (ExperimentName::Table43, "table-4.3", &ex::TABLE_4_3),
+        (ExperimentName::Table44, "table-4.4", &ex::TABLE_4_4),
+        (ExperimentName::Table45, "table-4.5", &ex::TABLE_4_5),
+        (ExperimentName::Table46, "table-4.6", &ex::TABLE_4_6),
+    ];
+    for (which, name, cells) in grids {
+        if args.name == which || args.name == ExperimentName::Tables {
+            let results = ex::run_grid(name, cells, &Variant::GRID, &opts)?;
+            println!("\n## {name}\n\n{}", ex::grid_markdown(&results));
+        }
+    }
+    if matches!(args.name, ExperimentName::JointLimits | ExperimentName::Tables) {
+        ex::run_joint_limits(&args.out)?;
+        println!("\n## joint limits\n{}", std::fs::read_to_string(args.out.join("joint-limits/table.md"))?);
+    }
+    println!("wrote {}", args.out.display());
     Ok(())
 }
 

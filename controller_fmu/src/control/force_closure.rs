@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub const STANDARD_GRAVITY: f64 = 9.81;
 
 /// Which form of eq. 3.4 sets the internal force.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Eq34Form {
     /// Coulomb friction at two contacts: `2 μ N ≥ load`, so `f_i = s·load/μ` and each arm

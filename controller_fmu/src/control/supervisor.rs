@@ -34,7 +34,9 @@ pub struct Schedule {
 impl Default for Schedule {
     fn default() -> Self {
         Self {
-            pregrasp_duration: 1.5,
+            // A2 travels about 1.3 rad from upright: a quintic's peak speed is 1.875 Δq/T, so
+            // 2 s keeps it under the datasheet's 1.48 rad/s (1.5 s reached 1.63 rad/s).
+            pregrasp_duration: 2.0,
             approach_duration: 0.8,
             squeeze_duration: 1.0,
             release_duration: 0.4,
@@ -190,7 +192,7 @@ mod tests {
         let tl = Timeline::new(&Schedule::default(), 2.0);
         assert_eq!(tl.phase_at(0.0), (Phase::PreGrasp, 0.0));
         let carry = tl.start(Phase::Carry);
-        assert!((carry - 3.3).abs() < 1e-12);
+        assert!((carry - 3.8).abs() < 1e-12);
         let (p, since) = tl.phase_at(carry + 0.5);
         assert_eq!(p, Phase::Carry);
         assert!((since - 0.5).abs() < 1e-12);

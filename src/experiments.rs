@@ -1,0 +1,424 @@
+//! The thesis's chapter 4 experiments as commands: the robustness grids (tables 4.3–4.6) and
+//! the joint-limit tables (4.7–4.10), each cell an episode on the MuJoCo plant, run in
+//! parallel, written as it finishes (so `--resume` skips what an interrupted run finished), and
+//! reported beside the thesis's printed numbers.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::sync::Mutex;
+
+use anyhow::{Context, Result, bail};
+use controller_fmu::control::force_closure::Eq34Form;
+use controller_fmu::control::{Controller, Phase};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use mujoco_plant::MujocoPlant;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::master::{Episode, NativeBackend, Scenario, TORQUE_LIMITS, VELOCITY_LIMITS, run_episode};
+
+/// One parcel of a robustness table, as printed in the thesis.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    pub mass: f64,
+    pub size: f64,
+    pub com: [f64; 3],
+    pub start_x: f64,
+    pub duration: f64,
+    /// The thesis's result.
+    pub thesis_success: bool,
+}
+
+const fn cell(mass: f64, size: f64, com: [f64; 3], start_x: f64, duration: f64, thesis_success: bool) -> Cell {
+    Cell { mass, size, com, start_x, duration, thesis_success }
+}
+
+const C0: [f64; 3] = [0.0; 3];
+const Q: f64 = 0.075; // a quarter of the 0.3 m parcel
+
+/// Table 4.3: mass and size, centred CoM, start x = 0, 2 s.
+pub const TABLE_4_3: [Cell; 18] = [
+    cell(1.0, 0.2, C0, 0.0, 2.0, true),
+    cell(3.0, 0.2, C0, 0.0, 2.0, true),
+    cell(5.0, 0.2, C0, 0.0, 2.0, true),
+    cell(6.0, 0.2, C0, 0.0, 2.0, true),
+    cell(7.0, 0.2, C0, 0.0, 2.0, true),
+    cell(8.0, 0.2, C0, 0.0, 2.0, false),
+    cell(1.0, 0.3, C0, 0.0, 2.0, true),
+    cell(3.0, 0.3, C0, 0.0, 2.0, true),
+    cell(5.0, 0.3, C0, 0.0, 2.0, true),
+    cell(6.0, 0.3, C0, 0.0, 2.0, true),
+    cell(7.0, 0.3, C0, 0.0, 2.0, true),
+    cell(8.0, 0.3, C0, 0.0, 2.0, true),
+    cell(1.0, 0.4, C0, 0.0, 2.0, true),
+    cell(3.0, 0.4, C0, 0.0, 2.0, true),
+    cell(5.0, 0.4, C0, 0.0, 2.0, true),
+    cell(6.0, 0.4, C0, 0.0, 2.0, true),
+    cell(7.0, 0.4, C0, 0.0, 2.0, true),
+    cell(8.0, 0.4, C0, 0.0, 2.0, true),
+];
+
+/// Table 4.4: CoM displaced by a quarter of the 0.3 m parcel, 5–7 kg.
+pub const TABLE_4_4: [Cell; 18] = [
+    cell(5.0, 0.3, [Q, 0.0, 0.0], 0.0, 2.0, false),
+    cell(5.0, 0.3, [-Q, 0.0, 0.0], 0.0, 2.0, true),
+    cell(5.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
+    cell(5.0, 0.3, [0.0, -Q, 0.0], 0.0, 2.0, true),
+    cell(5.0, 0.3, [0.0, 0.0, Q], 0.0, 2.0, true),
+    cell(5.0, 0.3, [0.0, 0.0, -Q], 0.0, 2.0, true),
+    cell(6.0, 0.3, [Q, 0.0, 0.0], 0.0, 2.0, true),
+    cell(6.0, 0.3, [-Q, 0.0, 0.0], 0.0, 2.0, false),
+    cell(6.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
+    cell(6.0, 0.3, [0.0, -Q, 0.0], 0.0, 2.0, true),
+    cell(6.0, 0.3, [0.0, 0.0, Q], 0.0, 2.0, true),
+    cell(6.0, 0.3, [0.0, 0.0, -Q], 0.0, 2.0, true),
+    cell(7.0, 0.3, [Q, 0.0, 0.0], 0.0, 2.0, false),
+    cell(7.0, 0.3, [-Q, 0.0, 0.0], 0.0, 2.0, false),
+    cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
+    cell(7.0, 0.3, [0.0, -Q, 0.0], 0.0, 2.0, false),
+    cell(7.0, 0.3, [0.0, 0.0, Q], 0.0, 2.0, false),
+    cell(7.0, 0.3, [0.0, 0.0, -Q], 0.0, 2.0, true),
+];
+
+/// Table 4.5: start x off the centre plane.
+pub const TABLE_4_5: [Cell; 8] = [
+    cell(5.0, 0.2, C0, 0.1, 2.0, true),
+    cell(5.0, 0.3, C0, 0.1, 2.0, true),
+    cell(5.0, 0.2, C0, 0.2, 2.0, true),
+    cell(5.0, 0.3, C0, 0.2, 2.0, true),
+    cell(6.0, 0.2, C0, 0.1, 2.0, false),
+    cell(6.0, 0.3, C0, 0.1, 2.0, true),
+    cell(6.0, 0.2, C0, 0.2, 2.0, true),
+    cell(6.0, 0.3, C0, 0.2, 2.0, true),
+];
+
+/// Table 4.6: some failures of the 2 s trajectory again with 4 s (printed twice as in the thesis).
+pub const TABLE_4_6: [Cell; 3] = [
+    cell(8.0, 0.2, C0, 0.0, 4.0, false),
+    cell(7.0, 0.3, [Q, 0.0, 0.0], 0.0, 4.0, true),
+    cell(7.0, 0.3, [Q, 0.0, 0.0], 0.0, 4.0, true),
+];
+
+/// Which controller variant a cell runs with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Variant {
+    pub eq34: Eq34Form,
+    pub adaptive: bool,
+}
+
+impl Variant {
+    /// Both forms of eq. 3.4, adaptive on.
+    pub const GRID: [Variant; 2] =
+        [Variant { eq34: Eq34Form::Physics, adaptive: true }, Variant { eq34: Eq34Form::Thesis, adaptive: true }];
+
+    fn name(&self) -> String {
+        let eq = match self.eq34 {
+            Eq34Form::Physics => "physics",
+            Eq34Form::Thesis => "thesis",
+        };
+        format!("eq34={eq},adaptive={}", if self.adaptive { "on" } else { "off" })
+    }
+}
+
+/// The result of one cell under one variant.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    pub index: usize,
+    pub variant: Variant,
+    pub cell: Cell,
+    pub success: bool,
+    /// `null` on success; a failure reason, or `unreachable: …` when the controller refused
+    /// the task at construction.
+    pub failure: Option<String>,
+    pub final_position_error_m: f64,
+    pub position_mse_m2: f64,
+    pub mass_estimate_kg: f64,
+    pub max_slip_m: f64,
+}
+
+/// The scenario of a robustness cell.
+pub fn cell_scenario(c: &Cell, v: &Variant) -> Scenario {
+    let mut sc = Scenario::default();
+    sc.scene.parcel_mass = c.mass;
+    sc.scene.parcel_size = [c.size; 3];
+    sc.scene.parcel_com_offset = c.com;
+    sc.scene.parcel_start_xy[0] = c.start_x;
+    sc.controller.trajectory.duration = c.duration;
+    sc.controller.force_closure.eq34 = v.eq34;
+    sc.controller.estimator.adaptive = v.adaptive;
+    sc.consistent()
+}
+
+/// Run one episode of `sc`; `Err` carries the controller's refusal (out of reach).
+pub fn run_scenario(sc: &Scenario) -> Result<Episode, String> {
+    let controller = Controller::new(sc.controller).map_err(|e| e.to_string())?;
+    let mut plant = MujocoPlant::new(&sc.scene).map_err(|e| e.to_string())?;
+    run_episode(&mut plant, &mut NativeBackend(controller), sc).map_err(|e| format!("{e:#}"))
+}
+
+fn run_cell(index: usize, c: &Cell, v: &Variant) -> CellResult {
+    let base = CellResult {
+        index,
+        variant: *v,
+        cell: *c,
+        success: false,
+        failure: None,
+        final_position_error_m: f64::NAN,
+        position_mse_m2: f64::NAN,
+        mass_estimate_kg: f64::NAN,
+        max_slip_m: f64::NAN,
+    };
+    match run_scenario(&cell_scenario(c, v)) {
+        Ok(e) => {
+            let s = e.summary;
+            CellResult {
+                success: s.success,
+                failure: s.failure,
+                final_position_error_m: s.final_position_error_m,
+                position_mse_m2: s.position_mse_m2,
+                mass_estimate_kg: s.mass_estimate_kg,
+                max_slip_m: s.max_slip_m,
+                ..base
+            }
+        }
+        Err(why) => CellResult { failure: Some(format!("unreachable: {why}")), ..base },
+    }
+}
+
+/// Options of a grid run.
+pub struct GridOptions<'a> {
+    pub out: &'a Path,
+    pub jobs: usize,
+    pub resume: bool,
+}
+
+/// Run `cells` × `variants` in parallel into `out/<name>/`: `cells.jsonl` (one line per
+/// finished cell, appended at once), then `results.csv`, `results.json` and a Markdown table
+/// `table.md` with the thesis's result beside ours. Returns the results in cell order.
+///
+/// # Errors
+/// If the output folder cannot be written or `cells.jsonl` cannot be read back.
+pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOptions) -> Result<Vec<CellResult>> {
+    let dir = opts.out.join(name);
+    fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let journal = dir.join("cells.jsonl");
+    let mut done: BTreeMap<(usize, Variant), CellResult> = BTreeMap::new();
+    if opts.resume && journal.is_file() {
+        for line in BufReader::new(File::open(&journal)?).lines() {
+            let r: CellResult = serde_json::from_str(&line?).context("cells.jsonl is damaged; rerun without --resume")?;
+            done.insert((r.index, r.variant), r);
+        }
+    } else if journal.exists() {
+        fs::remove_file(&journal)?;
+    }
+    let todo: Vec<(usize, Variant)> = variants
+        .iter()
+        .flat_map(|v| (0..cells.len()).map(move |i| (i, *v)))
+        .filter(|key| !done.contains_key(key))
+        .collect();
+    let bar = ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr());
+    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cells, {eta} left").expect("valid template"));
+    bar.set_prefix(name.to_string());
+    let file = Mutex::new(OpenOptions::new().create(true).append(true).open(&journal)?);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
+    let fresh: Vec<Result<CellResult>> = pool.install(|| {
+        todo.par_iter()
+            .map(|&(i, v)| {
+                let r = run_cell(i, &cells[i], &v);
+                let line = serde_json::to_string(&r)? + "\n";
+                file.lock().expect("journal lock").write_all(line.as_bytes())?;
+                bar.inc(1);
+                Ok(r)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    for r in fresh {
+        let r = r?;
+        done.insert((r.index, r.variant), r);
+    }
+    let results: Vec<CellResult> = done.into_values().collect();
+    write_grid_reports(&dir, &results)?;
+    Ok(results)
+}
+
+fn write_grid_reports(dir: &Path, results: &[CellResult]) -> Result<()> {
+    let mut csv = String::from(
+        "variant,index,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,thesis_success,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m\n",
+    );
+    for r in results {
+        let c = &r.cell;
+        csv += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.variant.name().replace(',', ";"),
+            r.index,
+            c.mass,
+            c.size,
+            c.com[0],
+            c.com[1],
+            c.com[2],
+            c.start_x,
+            c.duration,
+            c.thesis_success,
+            r.success,
+            r.failure.as_deref().unwrap_or("").replace(',', ";"),
+            r.final_position_error_m,
+            r.position_mse_m2,
+            r.mass_estimate_kg,
+            r.max_slip_m
+        );
+    }
+    fs::write(dir.join("results.csv"), csv)?;
+    fs::write(dir.join("results.json"), serde_json::to_string_pretty(results)? + "\n")?;
+    fs::write(dir.join("table.md"), grid_markdown(results))?;
+    Ok(())
+}
+
+/// The grid as a Markdown table, one column per variant, with the success counts.
+pub fn grid_markdown(results: &[CellResult]) -> String {
+    let mut variants: Vec<Variant> = results.iter().map(|r| r.variant).collect();
+    variants.sort();
+    variants.dedup();
+    let mut rows: BTreeMap<usize, (Cell, Vec<Option<&CellResult>>)> = BTreeMap::new();
+    for r in results {
+        let entry = rows.entry(r.index).or_insert_with(|| (r.cell, vec![None; variants.len()]));
+        let k = variants.iter().position(|v| *v == r.variant).expect("listed");
+        entry.1[k] = Some(r);
+    }
+    let mut md = String::from("| mass (kg) | size (m) | CoM (m) | x (m) | t (s) | thesis |");
+    for v in &variants {
+        md += &format!(" {} |", v.name());
+    }
+    md += "\n|---|---|---|---|---|---|";
+    md += &"---|".repeat(variants.len());
+    md += "\n";
+    for (cell, cols) in rows.values() {
+        md += &format!(
+            "| {} | {} | ({}, {}, {}) | {} | {} | {} |",
+            cell.mass, cell.size, cell.com[0], cell.com[1], cell.com[2], cell.start_x, cell.duration, mark(cell.thesis_success)
+        );
+        for r in cols {
+            md += &match r {
+                None => " – |".to_string(),
+                Some(r) if r.success => format!(" ✓ {:.1} mm |", 1e3 * r.final_position_error_m),
+                Some(r) => format!(" ✗ {} |", short_reason(r.failure.as_deref())),
+            };
+        }
+        md += "\n";
+    }
+    let thesis = rows.values().filter(|(c, _)| c.thesis_success).count();
+    md += &format!("| **successes** | | | | | **{thesis}/{}** |", rows.len());
+    for k in 0..variants.len() {
+        let ours = rows.values().filter(|(_, cols)| cols[k].is_some_and(|r| r.success)).count();
+        md += &format!(" **{ours}/{}** |", rows.len());
+    }
+    md + "\n"
+}
+
+fn mark(ok: bool) -> &'static str {
+    if ok { "✓" } else { "✗" }
+}
+
+fn short_reason(failure: Option<&str>) -> &str {
+    match failure {
+        Some(f) if f.starts_with("unreachable") => "out of reach",
+        Some(f) => f,
+        None => "?",
+    }
+}
+
+/// Per-joint maxima of one episode: thesis tables 4.7–4.10 (its joints 1…6 are A1, A2, A4,
+/// A5, A6, A7; A3 is held).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointLimitResult {
+    pub duration_s: f64,
+    pub mass_kg: f64,
+    /// `velocity` or `torque`.
+    pub quantity: String,
+    /// Per joint A1…A7: the largest |value| over both arms (during the carry for torques, as in
+    /// table 4.10) and when it happened.
+    pub max: [f64; 7],
+    pub at_time_s: [f64; 7],
+    pub limit: [f64; 7],
+    /// The thesis's numbers, A1…A7 (NaN for A3).
+    pub thesis: [f64; 7],
+}
+
+const N: f64 = f64::NAN;
+/// Tables 4.7–4.9 (max joint velocity, 3 kg, 2/3/4 s) and 4.10 (max torque, 7 kg, 4 s), mapped to A1…A7.
+pub const THESIS_LIMITS: [(&str, f64, f64, [f64; 7]); 4] = [
+    ("velocity", 2.0, 3.0, [1.47, 1.61, N, 1.16, 3.62, 1.48, 3.03]),
+    ("velocity", 3.0, 3.0, [0.98, 1.04, N, 0.86, 2.40, 0.99, 1.98]),
+    ("velocity", 4.0, 3.0, [0.73, 0.78, N, 0.69, 1.78, 0.76, 1.68]),
+    ("torque", 4.0, 7.0, [44.2, 82.9, N, 48.6, 5.3, 13.0, 0.76]),
+];
+
+/// Joint maxima of an episode for one of the tables 4.7–4.10.
+pub fn joint_maxima(e: &Episode, quantity: &str) -> ([f64; 7], [f64; 7]) {
+    let mut max = [0.0f64; 7];
+    let mut at = [0.0f64; 7];
+    for s in &e.samples {
+        let torque = quantity == "torque";
+        if torque && s.outputs.phase != Phase::Carry {
+            continue;
+        }
+        for arm in 0..2 {
+            for j in 0..7 {
+                let v = if torque { s.sensors.tau_applied[arm][j] } else { s.inputs.qd[arm][j] }.abs();
+                if v > max[j] {
+                    max[j] = v;
+                    at[j] = s.inputs.time;
+                }
+            }
+        }
+    }
+    (max, at)
+}
+
+/// Tables 4.7–4.10 into `out/joint-limits/`.
+///
+/// # Errors
+/// If an episode cannot run or the output cannot be written.
+pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
+    let dir = out.join("joint-limits");
+    fs::create_dir_all(&dir)?;
+    let results: Vec<Result<JointLimitResult>> = THESIS_LIMITS
+        .par_iter()
+        .map(|&(quantity, duration, mass, thesis)| {
+            let c = cell(mass, 0.2, C0, 0.0, duration, true);
+            let v = Variant { eq34: Eq34Form::Physics, adaptive: true };
+            let e = match run_scenario(&cell_scenario(&c, &v)) {
+                Ok(e) => e,
+                Err(why) => bail!("joint limits, {duration} s: {why}"),
+            };
+            let (max, at) = joint_maxima(&e, quantity);
+            let limit = if quantity == "torque" { TORQUE_LIMITS } else { VELOCITY_LIMITS };
+            Ok(JointLimitResult { duration_s: duration, mass_kg: mass, quantity: quantity.into(), max, at_time_s: at, limit, thesis })
+        })
+        .collect();
+    let results: Vec<JointLimitResult> = results.into_iter().collect::<Result<_>>()?;
+    fs::write(dir.join("results.json"), serde_json::to_string_pretty(&results)? + "\n")?;
+    let mut md = String::new();
+    for r in &results {
+        md += &format!("\n**max joint {} — {} kg, {} s trajectory**\n\n| | A1 | A2 | A3 | A4 | A5 | A6 | A7 |\n|---|---|---|---|---|---|---|---|\n", r.quantity, r.mass_kg, r.duration_s);
+        let row = |name: &str, v: &[f64; 7]| {
+            let cells: Vec<String> = v.iter().map(|x| if x.is_nan() { "–".into() } else { format!("{x:.2}") }).collect();
+            format!("| {name} | {} |\n", cells.join(" | "))
+        };
+        md += &row("thesis", &r.thesis);
+        md += &row("here", &r.max);
+        md += &row("limit", &r.limit);
+        md += &row("t at max (s)", &r.at_time_s);
+    }
+    fs::write(dir.join("table.md"), &md)?;
+    let mut csv = String::from("quantity,duration_s,mass_kg,joint,max,at_time_s,limit,thesis\n");
+    for r in &results {
+        for j in 0..7 {
+            csv += &format!("{},{},{},A{},{},{},{},{}\n", r.quantity, r.duration_s, r.mass_kg, j + 1, r.max[j], r.at_time_s[j], r.limit[j], r.thesis[j]);
+        }
+    }
+    fs::write(dir.join("results.csv"), csv)?;
+    Ok(results)
+}
