@@ -2,3 +2,5 @@
 
 pub mod model;
 pub mod control;
+pub mod ports;
+pub mod fmi2;

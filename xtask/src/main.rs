@@ -3,8 +3,12 @@
 //! * `setup`: fetch MuJoCo 3.17.0's shared library from the PyPI wheel `mujoco==3.17.0`,
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
 //!   Idempotent: a second run only re-checks the hash.
-//! * `test`: `setup`, then every test of the workspace.
+//! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
+//! * `test`: `setup`, then every test of the workspace, then the FMU and its Python (fmpy)
+//!   tests in the virtual environment `.venv` (created on first use).
 
+mod fmu;
+mod python;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -16,7 +20,8 @@ cargo xtask <task>
 
 Tasks:
   setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256
-  test    setup, then run every test of the workspace
+  fmu     build target/fmu/parcel_lift_controller.fmu
+  test    setup, run every test of the workspace, build the FMU and run its fmpy tests
   help    this text
 ";
 
@@ -24,6 +29,7 @@ fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let result = match task.as_str() {
         "setup" => setup::run().map(|_| ()),
+        "fmu" => fmu::run().map(|path| println!("{}", path.display())),
         "test" => run_tests(),
         "help" | "--help" | "-h" => {
             print!("{HELP}");
@@ -51,7 +57,10 @@ fn run_tests() -> Result<()> {
     let result = cargo_test(&["test", "--workspace", "--all-targets"], &mut tally)
         .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &mut tally));
     println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
-    result
+    result?;
+    let path = fmu::run()?;
+    println!("FMU: {}", path.display());
+    python::run_tests(&path)
 }
 
 /// Passed and failed tests, summed over cargo's `test result:` lines.

@@ -2,6 +2,7 @@
 //! `Controller::step(&Inputs, h, &mut Outputs)`. No allocation, no I/O, no clock inside `step`.
 
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
 
 use super::estimator::{filter_mass, mass_sample};
 use super::force_closure::{external_force_x, required_internal_force, split_push_forces};
@@ -120,6 +121,31 @@ struct ArmState {
     last_tip_velocity: Vector3<f64>,
 }
 
+/// [`ArmState`] as plain arrays (matrices column-major).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArmSnapshot {
+    pub pose_integral: [f64; 6],
+    pub force_integral: f64,
+    pub segment_start: [f64; 16],
+    pub carry_offset: [f64; 3],
+    pub carry_rotation: [f64; 9],
+    pub start_q: [f64; 7],
+    pub last_tau: [f64; 7],
+    pub last_qd: [f64; 7],
+    pub last_tip_velocity: [f64; 3],
+}
+
+/// Everything [`Controller::step`] mutates, from [`Controller::snapshot`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerSnapshot {
+    pub arms: [ArmSnapshot; 2],
+    pub phase: Phase,
+    pub failure: Option<Failure>,
+    pub started: bool,
+    pub mass_estimate_arm: [f64; 2],
+    pub lift_slip_ref: [f64; 2],
+}
+
 /// The controller of both arms.
 #[derive(Clone, Debug)]
 pub struct Controller {
@@ -147,6 +173,16 @@ impl Controller {
     /// # Errors
     /// [`ParamError`] for a parameter out of range or a pose out of reach.
     pub fn new(params: Params) -> Result<Self, ParamError> {
+        Self::from_urdf(params, crate::model::IIWA14_URDF)
+    }
+
+    /// As [`new`](Self::new), with the arms' model built from the URDF text `urdf` (to the
+    /// fingertip link [`DEFAULT_TIP`](crate::model::DEFAULT_TIP)) instead of the embedded one.
+    ///
+    /// # Errors
+    /// [`ParamError`] for a parameter out of range or a pose out of reach;
+    /// [`ParamError::Model`] if the URDF does not give the iiwa's chain.
+    pub fn from_urdf(params: Params, urdf: &str) -> Result<Self, ParamError> {
         params.validate()?;
         let d = params.base_half_spacing;
         let bases = [
@@ -156,10 +192,10 @@ impl Controller {
         let gravity = Vector3::from(params.gravity);
         let model_error = |e: crate::model::ModelError| ParamError::Model(e.to_string());
         let build7 = |base: &Matrix4<f64>| {
-            Arm::<7>::iiwa14(ModelChain::Full7)?.with_base_pose(base)?.with_gravity(&gravity)
+            Arm::<7>::from_urdf_str(urdf, crate::model::DEFAULT_TIP, ModelChain::Full7)?.with_base_pose(base)?.with_gravity(&gravity)
         };
         let build6 = |base: &Matrix4<f64>| {
-            Arm::<6>::iiwa14(ModelChain::LockedA3)?.with_base_pose(base)?.with_gravity(&gravity)
+            Arm::<6>::from_urdf_str(urdf, crate::model::DEFAULT_TIP, ModelChain::LockedA3)?.with_base_pose(base)?.with_gravity(&gravity)
         };
         let models = [build7(&bases[0]).map_err(model_error)?, build7(&bases[1]).map_err(model_error)?];
         let models_locked = [build6(&bases[0]).map_err(model_error)?, build6(&bases[1]).map_err(model_error)?];
@@ -216,6 +252,50 @@ impl Controller {
         self.started = false;
         self.mass_estimate_arm = [0.0; 2];
         self.lift_slip_ref = [0.0; 2];
+    }
+
+    /// The controller's mutable state: everything [`step`](Self::step) changes, for saving
+    /// and restoring (the FMU's `fmi2GetFMUstate`/`fmi2SetFMUstate`).
+    pub fn snapshot(&self) -> ControllerSnapshot {
+        ControllerSnapshot {
+            arms: self.arms.map(|a| ArmSnapshot {
+                pose_integral: a.hybrid.pose_integral.into(),
+                force_integral: a.hybrid.force_integral,
+                segment_start: a.segment_start.as_slice().try_into().expect("4×4"),
+                carry_offset: a.carry_offset.into(),
+                carry_rotation: a.carry_rotation.as_slice().try_into().expect("3×3"),
+                start_q: a.start_q.into(),
+                last_tau: a.last_tau.into(),
+                last_qd: a.last_qd.into(),
+                last_tip_velocity: a.last_tip_velocity.into(),
+            }),
+            phase: self.phase,
+            failure: self.failure,
+            started: self.started,
+            mass_estimate_arm: self.mass_estimate_arm,
+            lift_slip_ref: self.lift_slip_ref,
+        }
+    }
+
+    /// Back to the state of `snapshot` (taken from a controller with the same parameters).
+    pub fn restore(&mut self, snapshot: &ControllerSnapshot) {
+        for (state, a) in self.arms.iter_mut().zip(&snapshot.arms) {
+            *state = ArmState {
+                hybrid: HybridState { pose_integral: a.pose_integral.into(), force_integral: a.force_integral },
+                segment_start: Matrix4::from_column_slice(&a.segment_start),
+                carry_offset: a.carry_offset.into(),
+                carry_rotation: Matrix3::from_column_slice(&a.carry_rotation),
+                start_q: a.start_q.into(),
+                last_tau: a.last_tau.into(),
+                last_qd: a.last_qd.into(),
+                last_tip_velocity: a.last_tip_velocity.into(),
+            };
+        }
+        self.phase = snapshot.phase;
+        self.failure = snapshot.failure;
+        self.started = snapshot.started;
+        self.mass_estimate_arm = snapshot.mass_estimate_arm;
+        self.lift_slip_ref = snapshot.lift_slip_ref;
     }
 
     /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
