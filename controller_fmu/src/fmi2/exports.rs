@@ -586,3 +586,13 @@ pub unsafe fn controller_params(c: fmi2Component) -> Option<Params> {
     let instance = unsafe { &*c.cast::<Instance>() };
     instance.controller_params()
 }
+
+/// Runs a panicking body through the guard every export uses, named as `fmi2DoStep` (lets
+/// tests check that a panic becomes fmi2Error and poisons the instance).
+///
+/// # Safety
+/// As [`controller_params`].
+#[doc(hidden)]
+pub unsafe fn panic_inside_guard_for_tests(c: fmi2Component) -> fmi2Status {
+    with_instance(c, "fmi2DoStep", mask::ANY, |_| panic!("deliberate test panic"))
+}

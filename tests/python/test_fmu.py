@@ -1,0 +1,72 @@
+"""The packaged FMU through fmpy: validation, and a 1 s co-simulation with constant inputs.
+
+Run by `cargo xtask test` (which builds the FMU first); the FMU's path comes from
+PARCEL_LIFT_FMU, else target/fmu/parcel_lift_controller.fmu.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+ROOT = Path(__file__).resolve().parents[2]
+FMU = os.environ.get("PARCEL_LIFT_FMU", str(ROOT / "target/fmu/parcel_lift_controller.fmu"))
+
+
+def test_fmpy_finds_no_problems():
+    assert validate_fmu(FMU) == []
+    fmpy_cli = Path(sys.executable).parent / "fmpy"
+    out = subprocess.run([str(fmpy_cli), "validate", FMU], capture_output=True, text=True, check=True)
+    assert "No problems found" in out.stdout, out.stdout + out.stderr
+
+
+def test_model_description():
+    md = read_model_description(FMU)
+    assert md.fmiVersion == "2.0"
+    assert md.coSimulation.modelIdentifier == "parcel_lift_controller"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    causality = [v.causality for v in md.modelVariables]
+    assert (causality.count("input"), causality.count("output"), causality.count("parameter")) == (37, 89, 77)
+    names = [v.name for v in md.modelVariables]
+    assert len(set(names)) == len(names)
+    assert len({v.valueReference for v in md.modelVariables}) == len(names)
+    kfi = next(v for v in md.modelVariables if v.name == "hybrid.kfi")
+    assert kfi.causality == "parameter" and kfi.unit == "1/s" and float(kfi.start) > 0
+
+
+def constant_inputs(md, overrides, stop_time):
+    inputs = [v for v in md.modelVariables if v.causality == "input"]
+    values = {v.name: float(v.start) for v in inputs}
+    values.update(overrides)
+    dtype = [("time", np.float64)] + [(v.name, np.float64) for v in inputs]
+    rows = [tuple([t] + [values[v.name] for v in inputs]) for t in (0.0, stop_time)]
+    return np.array(rows, dtype=dtype)
+
+
+def test_one_second_with_constant_inputs_gives_finite_torques():
+    md = read_model_description(FMU)
+    pose = [0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0]
+    overrides = {f"arm{a}.q[{j + 1}]": q for a in (1, 2) for j, q in enumerate(pose)}
+    signals = constant_inputs(md, overrides, 1.0)
+    outputs = [f"arm{a}.tau[{j}]" for a in (1, 2) for j in range(1, 8)] + ["phase", "failure_code", "force_internal"]
+    result = simulate_fmu(
+        FMU,
+        stop_time=1.0,
+        output_interval=1.0 / 240.0,
+        input=signals,
+        output=outputs,
+        start_values={"hybrid.kfi": 30.0},
+    )
+    assert len(result) >= 240
+    tau = np.array([[row[name] for name in outputs[:14]] for row in result])
+    assert np.all(np.isfinite(tau))
+    # The arms are driven after every step (the outputs at t = 0 precede the first step):
+    # at the first step A2 holds the arm's weight against gravity.
+    assert np.all(np.max(np.abs(tau[1:]), axis=1) > 1.0)
+    assert abs(tau[1, 1]) > 10.0
+    assert np.all(result["phase"] == 0)  # pre-grasp (the schedule's first 2 s)
+    assert np.all(result["failure_code"] == 0)
