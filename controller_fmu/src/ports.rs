@@ -94,7 +94,8 @@ pub enum Shape {
 }
 
 impl Shape {
-    pub fn len(self) -> usize {
+    /// Number of scalar variables.
+    pub fn count(self) -> usize {
         match self {
             Shape::Scalar => 1,
             Shape::Array(e) => e.len(),
@@ -398,7 +399,7 @@ pub fn variables() -> &'static [Variable] {
     VARIABLES.get_or_init(|| {
         let mut out = Vec::new();
         for port in PORTS {
-            for index in 0..port.shape.len() {
+            for index in 0..port.shape.count() {
                 let (name, description) = match port.shape {
                     Shape::Scalar => (port.name.to_string(), port.description.to_string()),
                     Shape::Array(elements) => {

@@ -368,6 +368,8 @@ impl Instance {
         if !(h > 0.0 && h.is_finite()) {
             return self.error(F, &format!("communicationStepSize = {h} must be finite and > 0"));
         }
+        // Negated so that a NaN communication point is refused too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !((t - self.time).abs() <= 1e-9 * t.abs().max(1.0)) {
             return self.error(F, &format!("currentCommunicationPoint = {t} does not match the FMU's time {}", self.time));
         }

@@ -204,10 +204,10 @@ pub fn set_inputs(fmu: &Fmu, t: f64) {
     let mut vrs = Vec::new();
     let mut xs = Vec::new();
     for arm in 1..=2 {
-        for j in 0..7 {
+        for (j, q) in base.iter().enumerate() {
             let phase = (arm * 7 + j) as f64;
             vrs.push(vr(&format!("arm{arm}.q[{}]", j + 1)));
-            xs.push(base[j] + 0.05 * (2.0 * t + phase).sin());
+            xs.push(q + 0.05 * (2.0 * t + phase).sin());
             vrs.push(vr(&format!("arm{arm}.qd[{}]", j + 1)));
             xs.push(0.1 * (2.0 * t + phase).cos());
         }
