@@ -121,7 +121,8 @@ struct ArmState {
     last_tip_velocity: Vector3<f64>,
 }
 
-/// [`ArmState`] as plain arrays (matrices column-major).
+/// One arm's persistent state (integrators, segment start, carry offset and rotation, start
+/// configuration, last torque and velocities) as plain arrays, matrices column-major.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ArmSnapshot {
     pub pose_integral: [f64; 6],
