@@ -70,3 +70,81 @@ def test_one_second_with_constant_inputs_gives_finite_torques():
     assert abs(tau[1, 1]) > 10.0
     assert np.all(result["phase"] == 0)  # pre-grasp (the schedule's first 2 s)
     assert np.all(result["failure_code"] == 0)
+
+
+def test_state_serialization_and_errors_through_ctypes():
+    """fmpy's FMU2Slave (ctypes): a saved, serialized and restored state replays exactly, and a
+    step at the wrong communication point is refused with a message through the C logger."""
+    import shutil
+    from ctypes import byref
+
+    import pytest
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
+
+    md = read_model_description(FMU)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    messages = []
+
+    def collect(env, name, status, category, message):
+        messages.append((name.decode(), status, category.decode(), message.decode()))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(collect)
+    # fmpy's C proxy formats the variadic message ("%s" and the text) before calling `collect`.
+    addLoggerProxy(byref(callbacks))
+    unzipdir = extract(FMU)
+    try:
+        fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="ctypes",
+        )
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        h = 1.0 / 240.0
+        pose = [0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0]
+        names = [f"arm{a}.q[{j + 1}]" for a in (1, 2) for j in range(7)]
+
+        def run(k0, k1):
+            rows = []
+            for k in range(k0, k1):
+                t = k * h
+                values = [q + 0.05 * np.sin(2 * t + i) for i, q in enumerate(pose * 2)]
+                fmu.setReal([vr[n] for n in names], values)
+                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                rows.append(fmu.getReal(outputs))
+            return np.array(rows)
+
+        run(0, 240)
+        state = fmu.getFMUstate()
+        first = run(240, 720)
+        fmu.setFMUstate(state)
+        again = run(240, 720)
+        assert np.array_equal(first.view(np.uint64), again.view(np.uint64))
+        blob = fmu.serializeFMUstate(state)
+        copy = fmu.deSerializeFMUstate(blob)
+        fmu.setFMUstate(copy)
+        third = run(240, 720)
+        assert np.array_equal(first.view(np.uint64), third.view(np.uint64))
+        fmu.freeFMUstate(state)
+        fmu.freeFMUstate(copy)
+
+        assert messages == []
+        with pytest.raises(FMICallException) as error:
+            fmu.doStep(currentCommunicationPoint=0.123, communicationStepSize=h)
+        assert error.value.status == 3  # fmi2Error
+        assert len(messages) == 1, messages
+        name, status, category, text = messages[0]
+        assert (name, status, category) == ("ctypes", 3, "logStatusError")
+        assert text.startswith("fmi2DoStep: currentCommunicationPoint = 0.123 does not match"), text
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        shutil.rmtree(unzipdir, ignore_errors=True)
