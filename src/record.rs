@@ -8,53 +8,26 @@ use anyhow::{Context, Result};
 
 use crate::master::{Episode, Sample};
 
-/// Visit every column of a sample: `(name, value)`. The one list of columns, for the header
-/// and for every row.
+/// Visit every column of a sample: `(name, value)`, for the header and for every row. The
+/// controller's inputs and outputs come from the FMU's port table, under the FMU's variable
+/// names, so the CSV and the FMU never disagree; then what only the plant knows.
 pub fn for_each_column(s: &Sample, mut f: impl FnMut(&dyn Fn(&mut String), f64)) {
-    let (i, o) = (&s.inputs, &s.outputs);
-    f(&|w| w.push_str("time"), i.time);
-    f(&|w| w.push_str("phase"), o.phase.code() as f64);
-    f(&|w| w.push_str("failure"), o.failure.map_or(0.0, |x| x as u8 as f64));
+    use controller_fmu::ports::{Causality, PortData, variables};
+    f(&|w| w.push_str("time"), s.inputs.time);
+    let data = PortData { inputs: s.inputs, outputs: s.outputs, ..PortData::default() };
+    for v in variables().iter().filter(|v| v.causality() != Causality::Parameter) {
+        let value = v
+            .get_real(&data)
+            .or_else(|| v.get_integer(&data).map(f64::from))
+            .or_else(|| v.get_boolean(&data).map(|b| if b { 1.0 } else { 0.0 }))
+            .unwrap_or(f64::NAN);
+        f(&|w| w.push_str(&v.name), value);
+    }
     for arm in 0..2 {
-        let n = arm + 1;
-        let per_joint: [(&str, &[f64; 7]); 7] = [
-            ("q", &i.q[arm]),
-            ("qd", &i.qd[arm]),
-            ("tau", &o.tau[arm]),
-            ("tau_ff", &o.tau_feedforward[arm]),
-            ("tau_fb", &o.tau_feedback[arm]),
-            ("tau_applied", &s.sensors.tau_applied[arm]),
-            ("m_hat_joint", &o.mass_estimate_joint[arm]),
-        ];
-        for (name, values) in per_joint {
-            for (j, v) in values.iter().enumerate() {
-                f(&|w| write!(w, "arm{n}.{name}[{}]", j + 1).unwrap(), *v);
-            }
-        }
-        f(&|w| write!(w, "arm{n}.normal_force").unwrap(), i.normal_force[arm]);
-        f(&|w| write!(w, "arm{n}.force_desired").unwrap(), o.force_desired[arm]);
-        f(&|w| write!(w, "arm{n}.m_hat").unwrap(), o.mass_estimate_arm[arm]);
-        f(&|w| write!(w, "arm{n}.sigma_min").unwrap(), o.sigma_min[arm]);
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            f(&|w| write!(w, "arm{n}.fingertip.{axis}").unwrap(), o.fingertip_position[arm][k]);
-        }
-        for (k, v) in o.pose_error[arm].iter().enumerate() {
-            f(&|w| write!(w, "arm{n}.pose_error[{}]", k + 1).unwrap(), *v);
+        for (j, t) in s.sensors.tau_applied[arm].iter().enumerate() {
+            f(&|w| write!(w, "arm{}.tau_applied[{}]", arm + 1, j + 1).unwrap(), *t);
         }
     }
-    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-        f(&|w| write!(w, "parcel.{axis}").unwrap(), i.parcel_position[k]);
-    }
-    for (k, axis) in ["w", "x", "y", "z"].iter().enumerate() {
-        f(&|w| write!(w, "parcel.quat.{axis}").unwrap(), i.parcel_quat[k]);
-    }
-    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-        f(&|w| write!(w, "parcel_desired.{axis}").unwrap(), o.parcel_desired[k]);
-    }
-    f(&|w| w.push_str("m_hat"), o.mass_estimate);
-    f(&|w| w.push_str("force_internal"), o.force_internal);
-    f(&|w| w.push_str("force_external"), o.force_external);
-    f(&|w| w.push_str("slip"), o.slip);
     f(&|w| w.push_str("parcel_link_contacts"), s.sensors.parcel_link_contacts as f64);
 }
 
