@@ -2,7 +2,9 @@
 
 pub mod error;
 pub mod inspect;
+pub mod fmu_backend;
 pub mod master;
 pub mod record;
 pub mod plot;
 pub mod experiments;
+pub mod figures;

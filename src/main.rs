@@ -8,7 +8,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{ChainMode, Controller, Params};
 use mujoco_plant::MujocoPlant;
-use parcel_lift::master::{NativeBackend, Scenario, run_episode};
+use parcel_lift::fmu_backend::FmuBackend;
+use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episode};
 use parcel_lift::record::write_episode;
 
 #[derive(Parser)]
@@ -53,8 +54,49 @@ enum ExperimentName {
     Table46,
     /// Tables 4.7–4.10: joint velocity and torque maxima against the datasheet.
     JointLimits,
-    /// All of the above.
+    /// All the tables above.
     Tables,
+    /// Fig. 4.2: tracking, 5 kg, non-adaptive.
+    #[value(name = "fig-4.2")]
+    Fig42,
+    /// Fig. 4.3: tracking a sine in x.
+    #[value(name = "fig-4.3")]
+    Fig43,
+    /// Figs. 4.4–4.5: force tracking with K_fi = 1 and 20.
+    #[value(name = "fig-4.4-4.5")]
+    Fig4445,
+    /// Figs. 4.6–4.7: feedforward and feedback torques per joint, 1 kg and 5 kg.
+    #[value(name = "fig-4.6-4.7")]
+    Fig4647,
+    /// Table 4.1 and fig. 4.8: per-joint mass estimates, 4 kg.
+    #[value(name = "table-4.1")]
+    Table41,
+    /// Fig. 4.9: the mass estimate over time, 4 s and 2 s trajectories.
+    #[value(name = "fig-4.9")]
+    Fig49,
+    /// Table 4.2 and figs. 4.10–4.11: adaptive against non-adaptive.
+    #[value(name = "table-4.2")]
+    Table42,
+    /// All figures.
+    Figures,
+    /// Every table and figure.
+    All,
+}
+
+impl ExperimentName {
+    /// The figure experiment's name, if it is one.
+    fn figure(self) -> Option<&'static str> {
+        Some(match self {
+            ExperimentName::Fig42 => "fig-4.2",
+            ExperimentName::Fig43 => "fig-4.3",
+            ExperimentName::Fig4445 => "fig-4.4-4.5",
+            ExperimentName::Fig4647 => "fig-4.6-4.7",
+            ExperimentName::Table41 => "table-4.1",
+            ExperimentName::Fig49 => "fig-4.9",
+            ExperimentName::Table42 => "table-4.2",
+            _ => return None,
+        })
+    }
 }
 
 #[derive(clap::Args)]
@@ -144,6 +186,20 @@ struct RunArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// Which controller steps against the plant: the native library or its FMU.
+    #[arg(long, value_enum, default_value = "native")]
+    controller: ControllerKind,
+    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
+    #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
+    fmu: PathBuf,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum ControllerKind {
+    /// The controller linked into this program.
+    Native,
+    /// The controller FMU (FMI 2.0 Co-Simulation), loaded from `--fmu`.
+    Fmu,
 }
 
 // Errors of the user's input: exit code 2.
@@ -238,8 +294,20 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
 fn run(args: RunArgs) -> Result<()> {
     let scenario = scenario_from(&args)?;
     let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
+    let mut backend: Box<dyn ControllerBackend> = match args.controller {
+        ControllerKind::Native => Box::new(NativeBackend(controller)),
+        ControllerKind::Fmu => {
+            if !args.fmu.is_file() {
+                bail!(InputError(format!(
+                    "no FMU at {}: build it with `cargo xtask fmu` (or pass --fmu PATH)",
+                    args.fmu.display()
+                )));
+            }
+            Box::new(FmuBackend::load(&args.fmu, &scenario.controller)?)
+        }
+    };
     let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
-    let episode = run_episode(&mut plant, &mut NativeBackend(controller), &scenario)?;
+    let episode = run_episode(&mut plant, backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;
     let json = serde_json::to_string_pretty(&episode.summary)?;
     if args.json {
@@ -277,15 +345,33 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         (ExperimentName::Table45, "table-4.5", &ex::TABLE_4_5),
         (ExperimentName::Table46, "table-4.6", &ex::TABLE_4_6),
     ];
+    let all = args.name == ExperimentName::All;
     for (which, name, cells) in grids {
-        if args.name == which || args.name == ExperimentName::Tables {
+        if args.name == which || args.name == ExperimentName::Tables || all {
             let results = ex::run_grid(name, cells, &Variant::GRID, &opts)?;
             println!("\n## {name}\n\n{}", ex::grid_markdown(&results));
         }
     }
-    if matches!(args.name, ExperimentName::JointLimits | ExperimentName::Tables) {
+    if matches!(args.name, ExperimentName::JointLimits | ExperimentName::Tables) || all {
         ex::run_joint_limits(&args.out)?;
         println!("\n## joint limits\n{}", std::fs::read_to_string(args.out.join("joint-limits/table.md"))?);
+    }
+    let figures: Vec<&str> = match args.name.figure() {
+        Some(f) => vec![f],
+        None if matches!(args.name, ExperimentName::Figures) || all => parcel_lift::figures::FIGURES.to_vec(),
+        None => vec![],
+    };
+    let results: Vec<Result<parcel_lift::figures::FigureNumbers>> = {
+        use rayon::prelude::*;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+        pool.install(|| figures.par_iter().map(|f| parcel_lift::figures::run_figure(f, &args.out)).collect())
+    };
+    for r in results {
+        let n = r?;
+        println!("\n## {}\n\n| quantity | here | thesis |\n|---|---|---|", n.name);
+        for (k, v, t) in &n.values {
+            println!("| {k} | {v:.6} | {} |", t.map_or("–".to_string(), |t| t.to_string()));
+        }
     }
     println!("wrote {}", args.out.display());
     Ok(())
