@@ -145,7 +145,7 @@ pub fn run_figure(name: &str, out: &Path) -> Result<FigureNumbers> {
             let panel = Panel {
                 title: "arm 1 per-joint mass estimates, 4 kg parcel (fig. 4.8)",
                 x_label: "time (s)",
-                y_label: "m̂ (kg)",
+                y_label: "estimated mass (kg)",
                 series: [(1usize, "A2"), (3, "A4"), (4, "A5"), (5, "A6")]
                     .iter()
                     .enumerate()
@@ -165,9 +165,9 @@ pub fn run_figure(name: &str, out: &Path) -> Result<FigureNumbers> {
                 let e = episode(&scenario(4.0, duration, true))?;
                 values.push((format!("{duration}s_mass_estimate_kg"), e.summary.mass_estimate_kg, None));
                 panels.push(Panel {
-                    title: ["m̂, 4 s trajectory, 4 kg", "m̂, 2 s trajectory, 4 kg"][k],
+                    title: ["mass estimate, 4 s trajectory, 4 kg parcel", "mass estimate, 2 s trajectory, 4 kg parcel"][k],
                     x_label: "time (s)",
-                    y_label: "m̂ (kg)",
+                    y_label: "estimated mass (kg)",
                     series: vec![
                         series("estimate", 0, false, &e.samples, |s| s.outputs.mass_estimate),
                         series("true", 1, true, &e.samples, |_| 4.0),

@@ -60,3 +60,25 @@ fn joint_maxima_of_a_slow_trajectory_stay_under_the_datasheet() {
     }
     assert!(max[1] > 0.3, "the arms moved");
 }
+
+#[test]
+fn figure_experiments_write_their_numbers_and_pictures() {
+    use parcel_lift::figures::run_figure;
+    let out = temp_dir("figures");
+    // Table 4.2: adaptive below the thesis's 0.00046 m², non-adaptive above adaptive.
+    let t42 = run_figure("table-4.2", &out).unwrap();
+    let get = |n: &parcel_lift::figures::FigureNumbers, k: &str| n.values.iter().find(|(name, _, _)| name == k).unwrap().1;
+    let (adaptive, fixed) = (get(&t42, "adaptive_carry_mse_m2"), get(&t42, "non_adaptive_carry_mse_m2"));
+    assert!(adaptive < 0.00046 && fixed > adaptive, "adaptive {adaptive}, non-adaptive {fixed}");
+    assert!(get(&t42, "adaptive_feedback_rms_nm") < get(&t42, "non_adaptive_feedback_rms_nm"));
+    // Table 4.1: the thesis's chosen joints, A2 and A4, estimate each arm's 2 kg within 5 %.
+    let t41 = run_figure("table-4.1", &out).unwrap();
+    for k in ["A2_mean_kg", "A4_mean_kg"] {
+        assert!((get(&t41, k) - 2.0).abs() < 0.1, "{k} = {}", get(&t41, k));
+    }
+    for f in ["table-4.2/tracking_adaptive.png", "table-4.2/torques_non_adaptive.png", "table-4.1/per_joint_estimates.png", "table-4.2/results.csv"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
+    }
+    assert!(run_figure("fig-9.9", &out).is_err());
+    std::fs::remove_dir_all(&out).unwrap();
+}
