@@ -76,9 +76,11 @@ fn figure_experiments_write_their_numbers_and_pictures() {
     for k in ["A2_mean_kg", "A4_mean_kg"] {
         assert!((get(&t41, k) - 2.0).abs() < 0.1, "{k} = {}", get(&t41, k));
     }
-    for f in ["table-4.2/tracking_adaptive.png", "table-4.2/torques_non_adaptive.png", "table-4.1/per_joint_estimates.png", "table-4.2/results.csv"] {
-        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
+    for f in ["table-4.2/tracking_adaptive.png", "table-4.2/torques_non_adaptive.png", "table-4.1/per_joint_estimates.png"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 10_000, "{f}");
     }
+    let csv = std::fs::read_to_string(out.join("table-4.2/results.csv")).unwrap();
+    assert!(csv.starts_with("quantity,value,thesis\n") && csv.contains("adaptive_carry_mse_m2,"), "{csv}");
     assert!(run_figure("fig-9.9", &out).is_err());
     std::fs::remove_dir_all(&out).unwrap();
 }
