@@ -4,8 +4,9 @@
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
 //!   Idempotent: a second run only re-checks the hash.
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
-//! * `test`: `setup`, then every test of the workspace, then the FMU and its Python (fmpy)
-//!   tests in the virtual environment `.venv` (created on first use).
+//! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
+//!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
+//!   (created on first use).
 
 mod fmu;
 mod python;
@@ -21,7 +22,7 @@ cargo xtask <task>
 Tasks:
   setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256
   fmu     build target/fmu/parcel_lift_controller.fmu
-  test    setup, run every test of the workspace, build the FMU and run its fmpy tests
+  test    setup, build the FMU, run every test of the workspace, then the fmpy tests
   help    this text
 ";
 
@@ -53,13 +54,14 @@ fn main() -> ExitCode {
 /// line `xtask test: N passed, M failed` totalling every test binary's result.
 fn run_tests() -> Result<()> {
     setup::run()?;
+    // The FMU first: tests/fmu_equivalence.rs runs it against the native controller.
+    let path = fmu::run()?;
+    println!("FMU: {}", path.display());
     let mut tally = Tally::default();
     let result = cargo_test(&["test", "--workspace", "--all-targets"], &mut tally)
         .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &mut tally));
     println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
     result?;
-    let path = fmu::run()?;
-    println!("FMU: {}", path.display());
     python::run_tests(&path)
 }
 
