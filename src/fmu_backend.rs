@@ -455,6 +455,32 @@ impl Drop for FmuBackend {
     }
 }
 
+/// What a co-simulation master outside this program (`examples/python/cosim_mujoco.py`) needs
+/// to run `scenario` as `run_episode` does, as JSON: every FMU parameter's value by variable name
+/// (from the port table, so a Real round-trips exactly), the communication step, the number of
+/// steps after the first (`run_episode` takes `steps + 1` samples) and the physics timestep.
+pub fn cosim_json(scenario: &crate::master::Scenario) -> String {
+    use controller_fmu::ports::{Access, variables};
+    let d = PortData::new(scenario.controller);
+    let mut parameters = serde_json::Map::new();
+    for v in variables().iter().filter(|v| v.causality() == Causality::Parameter) {
+        let value = match v.port.access {
+            Access::Real { get, .. } => serde_json::json!(get(&d, v.index)),
+            Access::Integer { get, .. } => serde_json::json!(get(&d, v.index)),
+            Access::Boolean { get, .. } => serde_json::json!(get(&d, v.index)),
+        };
+        parameters.insert(v.name.clone(), value);
+    }
+    let h = scenario.controller.control_step;
+    let doc = serde_json::json!({
+        "control_step": h,
+        "steps": (scenario.duration() / h).ceil() as usize,
+        "timestep": scenario.scene.timestep,
+        "parameters": parameters,
+    });
+    serde_json::to_string_pretty(&doc).expect("JSON of numbers") + "\n"
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,6 +33,10 @@ enum Command {
         /// Output file.
         #[arg(long, default_value = "scene.xml")]
         out: PathBuf,
+        /// Also write, as JSON, the FMU parameters, step and step count of the scenario (for a
+        /// co-simulation master such as examples/python/cosim_mujoco.py).
+        #[arg(long)]
+        cosim_json: Option<PathBuf>,
     },
     /// Print the robot model at one configuration: FK, body Jacobian, M, g, c, Λ.
     Inspect(parcel_lift::inspect::InspectArgs),
@@ -210,7 +214,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::Experiment(args) => experiment(args),
-        Command::Scene { scenario, out } => write_scene(scenario, out),
+        Command::Scene { scenario, out, cosim_json } => write_scene(scenario, out, cosim_json),
         Command::Inspect(args) => parcel_lift::inspect::run(&args),
     };
     match result {
@@ -377,9 +381,14 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
-fn write_scene(scenario: Option<PathBuf>, out: PathBuf) -> Result<()> {
+fn write_scene(scenario: Option<PathBuf>, out: PathBuf, cosim_json: Option<PathBuf>) -> Result<()> {
     let sc = load_scenario(scenario.as_ref())?.consistent();
     mujoco_plant::write_scene_xml(&sc.scene, &out).map_err(|e| InputError(e.to_string()))?;
     println!("wrote {}", out.display());
+    if let Some(path) = cosim_json {
+        std::fs::write(&path, parcel_lift::fmu_backend::cosim_json(&sc))
+            .map_err(|e| InputError(format!("cannot write {}: {e}", path.display())))?;
+        println!("wrote {}", path.display());
+    }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! The Python checks of the FMU: `tests/python` with pytest and fmpy, in the virtual
 //! environment `.venv` at the workspace root (created, and fmpy, numpy and pytest installed into
-//! it, on first use).
+//! it, on first use), plus MuJoCo's Python bindings from the very wheel `cargo xtask setup`
+//! verified (`mujoco==3.17.0`), for the co-simulation example `examples/python/cosim_mujoco.py`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -42,16 +43,38 @@ fn venv_python() -> Result<PathBuf> {
     if !has_packages {
         run(Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES), "pip install fmpy numpy pytest")?;
     }
+    let has_mujoco = Command::new(&python)
+        .args(["-c", "import mujoco, sys; sys.exit(mujoco.__version__ != '3.17.0')"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_mujoco {
+        let wheel = crate::setup::wheel_path();
+        if !wheel.is_file() {
+            bail!("{} is missing: run `cargo xtask setup` first", wheel.display());
+        }
+        run(
+            Command::new(&python).args(["-m", "pip", "install", "--quiet"]).arg(&wheel),
+            "pip install mujoco==3.17.0 (the wheel in .deps/wheels)",
+        )?;
+    }
     Ok(python)
 }
 
 /// Runs `tests/python` against the FMU at `fmu`.
 pub fn run_tests(fmu: &Path) -> Result<()> {
     let python = venv_python()?;
+    // tests/python/test_cosim.py compares with the release CLI.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    run(
+        Command::new(&cargo).args(["build", "--release", "--bin", "parcel-lift"]).current_dir(workspace_root()),
+        "`cargo build --release --bin parcel-lift`",
+    )?;
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| workspace_root().join("target"), PathBuf::from);
     run(
         Command::new(&python)
             .args(["-m", "pytest", "-q", "tests/python"])
             .env("PARCEL_LIFT_FMU", fmu)
+            .env("PARCEL_LIFT_BIN", target.join("release/parcel-lift"))
             .current_dir(workspace_root()),
         "the Python FMU tests (python -m pytest tests/python)",
     )
