@@ -76,3 +76,18 @@ fn fmu_and_native_give_the_same_time_series() {
     }
     eprintln!("max |native − FMU| over {} columns × {} rows: {:e} ({})", h_native.len(), native.len(), worst.0, worst.1);
 }
+
+#[test]
+fn the_fmus_refusal_comes_with_its_logged_message() {
+    let path = fmu_path();
+    if !path.is_file() {
+        assert!(std::env::var_os("CI").is_none(), "no FMU at {} under CI", path.display());
+        eprintln!("\n!!!!!!!! SKIPPED the_fmus_refusal_comes_with_its_logged_message: no FMU at {} !!!!!!!!\n", path.display());
+        return;
+    }
+    let mut params = scenario().controller;
+    params.force_closure.mu = -0.5;
+    let err = FmuBackend::load(&path, &params).err().expect("a negative μ is refused");
+    let text = format!("{err:#}");
+    assert!(text.contains("fmi2ExitInitializationMode") && text.contains("force_closure.mu"), "{text}");
+}
