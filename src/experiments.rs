@@ -422,3 +422,55 @@ pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
     fs::write(dir.join("results.csv"), csv)?;
     Ok(results)
 }
+
+/// The first failing mass of one parcel size (table 4.3 extended upward).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MassLimit {
+    pub size_m: f64,
+    /// The heaviest mass that succeeded (kg), from 8 kg up in steps of 1 kg.
+    pub heaviest_success_kg: f64,
+    /// The first mass that failed, and why (`None` if all up to the cap succeeded).
+    pub first_failure_kg: Option<f64>,
+    pub failure: Option<String>,
+}
+
+/// Highest mass tried by [`run_mass_limit`] (kg).
+pub const MASS_CAP_KG: f64 = 20.0;
+
+/// Table 4.3 extended upward: for each size, 8 kg, 9 kg, … until the first failure, into
+/// `out/table-4.3-extended/`. Returns the Markdown table.
+///
+/// # Errors
+/// If the output cannot be written.
+pub fn run_mass_limit(out: &Path) -> Result<String> {
+    let dir = out.join("table-4.3-extended");
+    fs::create_dir_all(&dir)?;
+    let v = Variant { eq34: Eq34Form::Physics, adaptive: true };
+    let limits: Vec<MassLimit> = [0.2, 0.3, 0.4]
+        .par_iter()
+        .map(|&size| {
+            let mut heaviest = f64::NAN;
+            let mut mass = 8.0;
+            while mass <= MASS_CAP_KG {
+                let r = run_cell(0, &cell(mass, size, C0, 0.0, 2.0, false), &v);
+                if !r.success {
+                    return MassLimit { size_m: size, heaviest_success_kg: heaviest, first_failure_kg: Some(mass), failure: r.failure };
+                }
+                heaviest = mass;
+                mass += 1.0;
+            }
+            MassLimit { size_m: size, heaviest_success_kg: heaviest, first_failure_kg: None, failure: None }
+        })
+        .collect();
+    fs::write(dir.join("results.json"), serde_json::to_string_pretty(&limits)? + "\n")?;
+    let mut csv = String::from("size_m,heaviest_success_kg,first_failure_kg,failure\n");
+    let mut md = String::from("| size (m) | heaviest success (kg) | first failure (kg) | why |\n|---|---|---|---|\n");
+    for l in &limits {
+        let first = l.first_failure_kg.map_or(format!("none up to {MASS_CAP_KG}"), |m| m.to_string());
+        csv += &format!("{},{},{},{}\n", l.size_m, l.heaviest_success_kg, first, l.failure.as_deref().unwrap_or(""));
+        md += &format!("| {} | {} | {} | {} |\n", l.size_m, l.heaviest_success_kg, first, short_reason(l.failure.as_deref()));
+    }
+    fs::write(dir.join("results.csv"), csv)?;
+    fs::write(dir.join("table.md"), &md)?;
+    Ok(md)
+}

@@ -8,3 +8,4 @@ pub mod record;
 pub mod plot;
 pub mod experiments;
 pub mod figures;
+pub mod report;

@@ -47,6 +47,9 @@ enum ExperimentName {
     /// Table 4.3: mass × size grid.
     #[value(name = "table-4.3")]
     Table43,
+    /// Table 4.3 extended upward in mass: the first failing mass per size.
+    #[value(name = "table-4.3-extended")]
+    Table43Extended,
     /// Table 4.4: displaced centre of mass.
     #[value(name = "table-4.4")]
     Table44,
@@ -88,9 +91,15 @@ enum ExperimentName {
 }
 
 impl ExperimentName {
-    /// The figure experiment's name, if it is one.
-    fn figure(self) -> Option<&'static str> {
-        Some(match self {
+    /// The experiment's name (for a single one; the groups have none).
+    fn name(self) -> &'static str {
+        match self {
+            ExperimentName::Table43 => "table-4.3",
+            ExperimentName::Table43Extended => "table-4.3-extended",
+            ExperimentName::Table44 => "table-4.4",
+            ExperimentName::Table45 => "table-4.5",
+            ExperimentName::Table46 => "table-4.6",
+            ExperimentName::JointLimits => "joint-limits",
             ExperimentName::Fig42 => "fig-4.2",
             ExperimentName::Fig43 => "fig-4.3",
             ExperimentName::Fig4445 => "fig-4.4-4.5",
@@ -98,8 +107,8 @@ impl ExperimentName {
             ExperimentName::Table41 => "table-4.1",
             ExperimentName::Fig49 => "fig-4.9",
             ExperimentName::Table42 => "table-4.2",
-            _ => return None,
-        })
+            ExperimentName::Tables | ExperimentName::Figures | ExperimentName::All => "",
+        }
     }
 }
 
@@ -117,6 +126,9 @@ struct ExperimentArgs {
     /// Skip the cells an earlier, interrupted run already finished.
     #[arg(long)]
     resume: bool,
+    /// Also write a Markdown report here (figures copied into `figures/` beside it).
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -337,45 +349,24 @@ fn run(args: RunArgs) -> Result<()> {
 }
 
 fn experiment(args: ExperimentArgs) -> Result<()> {
-    use parcel_lift::experiments::{self as ex, GridOptions, Variant};
+    use parcel_lift::report::{EXPERIMENTS, run_experiments, write_report};
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
         bail!(InputError("--jobs must be at least 1".into()));
     }
-    let opts = GridOptions { out: &args.out, jobs, resume: args.resume };
-    let grids: [(ExperimentName, &str, &[ex::Cell]); 4] = [
-        (ExperimentName::Table43, "table-4.3", &ex::TABLE_4_3),
-        (ExperimentName::Table44, "table-4.4", &ex::TABLE_4_4),
-        (ExperimentName::Table45, "table-4.5", &ex::TABLE_4_5),
-        (ExperimentName::Table46, "table-4.6", &ex::TABLE_4_6),
-    ];
-    let all = args.name == ExperimentName::All;
-    for (which, name, cells) in grids {
-        if args.name == which || args.name == ExperimentName::Tables || all {
-            let results = ex::run_grid(name, cells, &Variant::GRID, &opts)?;
-            println!("\n## {name}\n\n{}", ex::grid_markdown(&results));
-        }
-    }
-    if matches!(args.name, ExperimentName::JointLimits | ExperimentName::Tables) || all {
-        ex::run_joint_limits(&args.out)?;
-        println!("\n## joint limits\n{}", std::fs::read_to_string(args.out.join("joint-limits/table.md"))?);
-    }
-    let figures: Vec<&str> = match args.name.figure() {
-        Some(f) => vec![f],
-        None if matches!(args.name, ExperimentName::Figures) || all => parcel_lift::figures::FIGURES.to_vec(),
-        None => vec![],
+    let names: Vec<&str> = match args.name {
+        ExperimentName::All => EXPERIMENTS.to_vec(),
+        ExperimentName::Tables => EXPERIMENTS.iter().copied().filter(|n| n.starts_with("table-4.") && !["table-4.1", "table-4.2"].contains(n)).chain(["joint-limits"]).collect(),
+        ExperimentName::Figures => parcel_lift::figures::FIGURES.to_vec(),
+        other => vec![other.name()],
     };
-    let results: Vec<Result<parcel_lift::figures::FigureNumbers>> = {
-        use rayon::prelude::*;
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
-        pool.install(|| figures.par_iter().map(|f| parcel_lift::figures::run_figure(f, &args.out)).collect())
-    };
-    for r in results {
-        let n = r?;
-        println!("\n## {}\n\n| quantity | here | thesis |\n|---|---|---|", n.name);
-        for (k, v, t) in &n.values {
-            println!("| {k} | {v:.6} | {} |", t.map_or("–".to_string(), |t| t.to_string()));
-        }
+    let sections = run_experiments(&names, &args.out, jobs, args.resume)?;
+    for s in &sections {
+        println!("\n## {}\n\n{}", s.name, s.body);
+    }
+    if let Some(report) = &args.report {
+        write_report(report, &sections)?;
+        println!("wrote {}", report.display());
     }
     println!("wrote {}", args.out.display());
     Ok(())
