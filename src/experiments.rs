@@ -17,7 +17,7 @@ use mujoco_plant::MujocoPlant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::master::{Episode, NativeBackend, Scenario, TORQUE_LIMITS, VELOCITY_LIMITS, run_episode};
+use crate::master::{Episode, NativeBackend, Scenario, run_episode, torque_limits, velocity_limits};
 
 /// One parcel of a robustness table, as printed in the thesis.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -394,7 +394,7 @@ pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
                 Err(why) => bail!("joint limits, {duration} s: {why}"),
             };
             let (max, at) = joint_maxima(&e, quantity);
-            let limit = if quantity == "torque" { TORQUE_LIMITS } else { VELOCITY_LIMITS };
+            let limit = if quantity == "torque" { torque_limits() } else { velocity_limits() };
             Ok(JointLimitResult { duration_s: duration, mass_kg: mass, quantity: quantity.into(), max, at_time_s: at, limit, thesis })
         })
         .collect();

@@ -146,9 +146,25 @@ pub fn inputs_from(s: &Sensors) -> Inputs {
     }
 }
 
-/// Datasheet joint limits of the iiwa 14 (velocity rad/s, torque N·m), A1…A7.
-pub const VELOCITY_LIMITS: [f64; 7] = [1.4835, 1.4835, 1.7453, 1.3090, 2.2689, 2.3562, 2.3562];
-pub const TORQUE_LIMITS: [f64; 7] = [320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0];
+/// The iiwa 14's joint velocity limits A1…A7 (rad/s), from `models/iiwa14.urdf`.
+pub fn velocity_limits() -> [f64; 7] {
+    joint_limits().0
+}
+
+/// The iiwa 14's joint torque limits A1…A7 (N·m), from `models/iiwa14.urdf`.
+pub fn torque_limits() -> [f64; 7] {
+    joint_limits().1
+}
+
+fn joint_limits() -> ([f64; 7], [f64; 7]) {
+    static LIMITS: std::sync::OnceLock<([f64; 7], [f64; 7])> = std::sync::OnceLock::new();
+    *LIMITS.get_or_init(|| {
+        let arm = controller_fmu::model::Arm::<7>::iiwa14(controller_fmu::model::ChainMode::Full7)
+            .expect("the embedded URDF is a 7-joint arm");
+        let l = arm.limits();
+        (l.velocity.into(), l.effort.into())
+    })
+}
 
 fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summary {
     let last = samples.last().expect("an episode has at least one sample");
@@ -190,8 +206,8 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
         max_force_tracking_error_rel: force_error,
         max_joint_velocity_rad_s: max_v,
         max_joint_torque_nm: max_t,
-        velocity_limit_exceeded: exceeds(&max_v, &VELOCITY_LIMITS),
-        torque_limit_exceeded: exceeds(&max_t, &TORQUE_LIMITS),
+        velocity_limit_exceeded: exceeds(&max_v, &velocity_limits()),
+        torque_limit_exceeded: exceeds(&max_t, &torque_limits()),
         sim_time_s: sim_time,
         wall_time_s,
         real_time_factor: if wall_time_s > 0.0 { sim_time / wall_time_s } else { f64::INFINITY },

@@ -56,7 +56,7 @@ fn joint_maxima_of_a_slow_trajectory_stay_under_the_datasheet() {
     let e = ex::run_scenario(&ex::cell_scenario(&c, &v)).unwrap();
     let (max, _) = ex::joint_maxima(&e, "velocity");
     for j in 0..7 {
-        assert!(max[j] < parcel_lift::master::VELOCITY_LIMITS[j], "A{}: {} rad/s", j + 1, max[j]);
+        assert!(max[j] < parcel_lift::master::velocity_limits()[j], "A{}: {} rad/s", j + 1, max[j]);
     }
     assert!(max[1] > 0.3, "the arms moved");
 }
