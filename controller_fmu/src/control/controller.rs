@@ -458,7 +458,7 @@ impl Controller {
 
 
         if phase == Phase::Carry && self.failure.is_none() {
-            self.estimate_mass(&evals, &q, &qd, inputs, h, out);
+            self.estimate_mass(&evals, &qd, inputs, h, out);
             self.check_carry(&reference, inputs, out);
         }
 
@@ -698,7 +698,7 @@ impl Controller {
     /// both fingertips push at least a quarter of the squeeze mass in newtons, and the carry is
     /// not in its last 10 % (before touch-down, when the floor takes over part of the load and
     /// the residual would hold the floor's reaction); frozen after that.
-    fn estimate_mass(&mut self, evals: &[ArmEval; 2], _q: &[SVector<f64, 7>; 2], qd: &[SVector<f64, 7>; 2], inputs: &Inputs, h: f64, out: &mut Outputs) {
+    fn estimate_mass(&mut self, evals: &[ArmEval; 2], qd: &[SVector<f64, 7>; 2], inputs: &Inputs, h: f64, out: &mut Outputs) {
         let p = &self.params;
         let t_carry = inputs.time - self.timeline.start(Phase::Carry);
         let (s, _, _) = quintic_time_scaling(t_carry, p.trajectory.duration);
