@@ -8,8 +8,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{ChainMode, Controller, Params};
 use mujoco_plant::MujocoPlant;
-use parcel_lift::fmu_backend::FmuBackend;
-use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episode};
+use parcel_lift::fmu_backend::{ControllerKind, controller_backend};
+use parcel_lift::master::{Scenario, run_episode};
 use parcel_lift::record::write_episode;
 
 #[derive(Parser)]
@@ -202,20 +202,13 @@ struct RunArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
-    /// Which controller steps against the plant: the native library or its FMU.
-    #[arg(long, value_enum, default_value = "native")]
+    /// Which controller steps against the plant: its FMU (the product) or the same library
+    /// linked in-process.
+    #[arg(long, value_enum, default_value = "fmu")]
     controller: ControllerKind,
     /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
     #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
     fmu: PathBuf,
-}
-
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-enum ControllerKind {
-    /// The controller linked into this program.
-    Native,
-    /// The controller FMU (FMI 2.0 Co-Simulation), loaded from `--fmu`.
-    Fmu,
 }
 
 // Errors of the user's input: exit code 2.
@@ -309,19 +302,9 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
 
 fn run(args: RunArgs) -> Result<()> {
     let scenario = scenario_from(&args)?;
-    let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
-    let mut backend: Box<dyn ControllerBackend> = match args.controller {
-        ControllerKind::Native => Box::new(NativeBackend(controller)),
-        ControllerKind::Fmu => {
-            if !args.fmu.is_file() {
-                bail!(InputError(format!(
-                    "no FMU at {}: build it with `cargo xtask fmu` (or pass --fmu PATH)",
-                    args.fmu.display()
-                )));
-            }
-            Box::new(FmuBackend::load(&args.fmu, &scenario.controller)?)
-        }
-    };
+    // The native controller's checks first: bad parameters are input errors (exit 2) either way.
+    Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
+    let mut backend = controller_backend(&args.controller, &args.fmu, &scenario.controller)?;
     let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
     let episode = run_episode(&mut plant, backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;

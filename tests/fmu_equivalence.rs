@@ -1,16 +1,16 @@
 //! The FMU is the controller: the 5 kg / 0.2 m / 2 s adaptive episode through the packaged FMU
-//! (`FmuBackend`, dlopen of the `.fmu`'s library) and through the native backend give the same
+//! (`FmuBackend`, through the `fmi` crate) and through the native backend give the same
 //! time series, column by column.
 //!
 //! Needs `target/fmu/parcel_lift_controller.fmu` (or `PARCEL_LIFT_FMU`); `cargo xtask test`
 //! builds it before the cargo tests. Without it the test is skipped loudly, except under CI
 //! (`CI` set), where it fails.
 
-use std::path::PathBuf;
+mod support;
 
 use controller_fmu::control::Controller;
 use mujoco_plant::MujocoPlant;
-use parcel_lift::fmu_backend::{DEFAULT_FMU, FmuBackend};
+use parcel_lift::fmu_backend::FmuBackend;
 use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episode};
 use parcel_lift::record::timeseries_csv;
 
@@ -21,10 +21,6 @@ fn scenario() -> Scenario {
     sc.controller.trajectory.duration = 2.0;
     sc.controller.estimator.adaptive = true;
     sc.consistent()
-}
-
-fn fmu_path() -> PathBuf {
-    std::env::var_os("PARCEL_LIFT_FMU").map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_FMU), PathBuf::from)
 }
 
 fn csv(sc: &Scenario, backend: &mut dyn ControllerBackend) -> String {
@@ -44,14 +40,7 @@ fn parse(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
 
 #[test]
 fn fmu_and_native_give_the_same_time_series() {
-    let path = fmu_path();
-    if !path.is_file() {
-        if std::env::var_os("CI").is_some() {
-            panic!("no FMU at {} under CI: `cargo xtask test` builds it first (`cargo xtask fmu`)", path.display());
-        }
-        eprintln!("\n!!!!!!!! SKIPPED fmu_and_native_give_the_same_time_series: no FMU at {} — run `cargo xtask fmu` !!!!!!!!\n", path.display());
-        return;
-    }
+    let Some(path) = support::built_fmu("fmu_and_native_give_the_same_time_series") else { return };
     let sc = scenario();
     let native = csv(&sc, &mut NativeBackend(Controller::new(sc.controller).expect("valid parameters")));
     let mut fmu = FmuBackend::load(&path, &sc.controller).expect("the FMU loads and initializes");
@@ -79,12 +68,7 @@ fn fmu_and_native_give_the_same_time_series() {
 
 #[test]
 fn the_fmus_refusal_comes_with_its_logged_message() {
-    let path = fmu_path();
-    if !path.is_file() {
-        assert!(std::env::var_os("CI").is_none(), "no FMU at {} under CI", path.display());
-        eprintln!("\n!!!!!!!! SKIPPED the_fmus_refusal_comes_with_its_logged_message: no FMU at {} !!!!!!!!\n", path.display());
-        return;
-    }
+    let Some(path) = support::built_fmu("the_fmus_refusal_comes_with_its_logged_message") else { return };
     let mut params = scenario().controller;
     params.force_closure.mu = -0.5;
     let err = FmuBackend::load(&path, &params).err().expect("a negative μ is refused");

@@ -16,7 +16,7 @@ use std::sync::OnceLock;
 
 use crate::control::estimator::EstimateCombination;
 use crate::control::force_closure::Eq34Form;
-use crate::control::{ChainMode, Inputs, Outputs, Params, SqueezeMass};
+use crate::control::{ChainMode, Failure, Inputs, Outputs, Params, Phase, SqueezeMass};
 
 /// Everything the FMU's variables read and write: the parameters, the latest inputs and the
 /// latest outputs of the controller.
@@ -169,7 +169,7 @@ macro_rules! real {
         real!(@ Input Continuous $name, $shape, $unit, $desc, Some(|$d: &mut PortData, $k: usize, v: f64| $place = v), |$d, $k| $place)
     };
     (output $name:literal, $shape:expr, $unit:expr, $desc:expr, |$d:ident, $k:tt| $place:expr) => {
-        real!(@ Output Discrete $name, $shape, $unit, $desc, None, |$d, $k| $place)
+        real!(@ Output Discrete $name, $shape, $unit, $desc, Some(|$d: &mut PortData, $k: usize, v: f64| $place = v), |$d, $k| $place)
     };
     (@ $c:ident $v:ident $name:literal, $shape:expr, $unit:expr, $desc:expr, $set:expr, |$d:ident, $k:tt| $place:expr) => {
         Port {
@@ -256,7 +256,18 @@ pub static PORTS: &[Port] = &[
         variability: Variability::Discrete,
         unit: None,
         description: "Phase: 0 pre_grasp, 1 approach, 2 squeeze, 3 carry, 4 release, 5 retreat, 6 done, 7 failed",
-        access: Access::Integer { get: |d, _| i32::from(d.outputs.phase.code()), set: None, min: 0, max: 7 },
+        access: Access::Integer {
+            get: |d, _| i32::from(d.outputs.phase.code()),
+            set: Some(|d, _, v| match usize::try_from(v).ok().and_then(|i| Phase::ALL.get(i)) {
+                Some(p) => {
+                    d.outputs.phase = *p;
+                    true
+                }
+                None => false,
+            }),
+            min: 0,
+            max: 7,
+        },
     },
     Port {
         name: "failure_code",
@@ -265,7 +276,19 @@ pub static PORTS: &[Port] = &[
         variability: Variability::Discrete,
         unit: None,
         description: "Why the episode failed: 0 none, 1 dropped, 2 slipped, 3 missed_target, 4 unstable",
-        access: Access::Integer { get: |d, _| d.outputs.failure.map_or(0, |f| f as i32), set: None, min: 0, max: 4 },
+        access: Access::Integer {
+            get: |d, _| d.outputs.failure.map_or(0, |f| f as i32),
+            // Code 0 is no failure, code k the k-th of Failure::ALL.
+            set: Some(|d, _, v| match usize::try_from(v).ok().filter(|&k| k <= Failure::ALL.len()) {
+                Some(k) => {
+                    d.outputs.failure = k.checked_sub(1).map(|i| Failure::ALL[i]);
+                    true
+                }
+                None => false,
+            }),
+            min: 0,
+            max: 4,
+        },
     },
     real!(output "mass_estimate", SCALAR, Some("kg"), "Estimated parcel mass, the sum of both arms' estimates", |d, _| d.outputs.mass_estimate),
     real!(output "arm1.mass_estimate", SCALAR, Some("kg"), "Arm 1's filtered estimate of the mass it carries", |d, _| d.outputs.mass_estimate_arm[0]),
@@ -376,6 +399,27 @@ impl Variable {
         match self.port.access {
             Access::Boolean { get, .. } => Some(get(d, self.index)),
             _ => None,
+        }
+    }
+
+    /// Write a Real through the table's setter; `false` if the variable is no settable Real.
+    /// (This does not check causality: the FMU shell does, before it calls a setter.)
+    pub fn set_real(&self, d: &mut PortData, x: f64) -> bool {
+        match self.port.access {
+            Access::Real { set: Some(set), .. } => {
+                set(d, self.index, x);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Write an Integer through the table's setter; `false` if the variable is no settable
+    /// Integer or `x` is outside its range.
+    pub fn set_integer(&self, d: &mut PortData, x: i32) -> bool {
+        match self.port.access {
+            Access::Integer { set: Some(set), .. } => set(d, self.index, x),
+            _ => false,
         }
     }
 

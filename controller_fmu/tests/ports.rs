@@ -98,3 +98,36 @@ fn every_output_variable_reads_its_field() {
     let none = PortData::default();
     assert_eq!(variable_named("failure_code").unwrap().get_integer(&none), Some(0));
 }
+
+/// The master writes the FMU's outputs back into [`Outputs`] through the same table: setting
+/// every output variable to the value read from one `Outputs` rebuilds that `Outputs` exactly.
+#[test]
+fn setting_every_output_variable_rebuilds_the_outputs() {
+    use controller_fmu::ports::Access;
+    let mut src = PortData::default();
+    src.outputs.phase = Phase::Release;
+    src.outputs.failure = Some(Failure::Unstable);
+    for (k, v) in variables().iter().filter(|v| v.causality() == Causality::Output).enumerate() {
+        if let Access::Real { set: Some(set), .. } = v.port.access {
+            set(&mut src, v.index, 0.5 + k as f64);
+        }
+    }
+    let mut dst = PortData::default();
+    for v in variables().iter().filter(|v| v.causality() == Causality::Output) {
+        match v.port.access {
+            Access::Real { get, set: Some(set) } => set(&mut dst, v.index, get(&src, v.index)),
+            Access::Integer { get, set: Some(set), .. } => assert!(set(&mut dst, v.index, get(&src, v.index)), "{}", v.name),
+            _ => panic!("output {} has no setter", v.name),
+        }
+    }
+    assert_eq!(dst.outputs, src.outputs);
+    let phase = variable_named("phase").unwrap();
+    let Access::Integer { set: Some(set_phase), .. } = phase.port.access else { panic!() };
+    assert!(!set_phase(&mut dst, 0, 8), "phase 8 does not exist");
+    let failure = variable_named("failure_code").unwrap();
+    let Access::Integer { set: Some(set_failure), .. } = failure.port.access else { panic!() };
+    assert!(set_failure(&mut dst, 0, 0));
+    assert_eq!(dst.outputs.failure, None);
+    assert!(!set_failure(&mut dst, 0, 5), "failure 5 does not exist");
+    assert!(!set_failure(&mut dst, 0, -1));
+}

@@ -2,13 +2,15 @@
 //!
 //! * `setup`: fetch MuJoCo 3.17.0's shared library from the PyPI wheel `mujoco==3.17.0`,
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
-//!   Idempotent: a second run only re-checks the hash.
+//!   Idempotent: a second run only re-checks the hash. Also makes sure libclang is there for
+//!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
 //! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
 //!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
 //!   (created on first use).
 
 mod fmu;
+mod libclang;
 mod python;
 mod setup;
 
@@ -20,7 +22,8 @@ const HELP: &str = "\
 cargo xtask <task>
 
 Tasks:
-  setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256
+  setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256,
+          and install libclang (Debian libclang1-14) for the fmi crate if it is missing
   fmu     build target/fmu/parcel_lift_controller.fmu
   test    setup, build the FMU, run every test of the workspace, then the fmpy tests
   help    this text
@@ -29,7 +32,7 @@ Tasks:
 fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let result = match task.as_str() {
-        "setup" => setup::run().map(|_| ()),
+        "setup" => setup::run().and_then(|_| libclang::run()),
         "fmu" => fmu::run().map(|path| println!("{}", path.display())),
         "test" => run_tests(),
         "help" | "--help" | "-h" => {
@@ -54,6 +57,7 @@ fn main() -> ExitCode {
 /// line `xtask test: N passed, M failed` totalling every test binary's result.
 fn run_tests() -> Result<()> {
     setup::run()?;
+    libclang::run()?;
     // The FMU first: tests/fmu_equivalence.rs runs it against the native controller.
     let path = fmu::run()?;
     println!("FMU: {}", path.display());

@@ -222,14 +222,17 @@ impl Controller {
             c.pregrasp_q[arm] = c.solve_ik_seeded(arm, &pre, "trajectory.pick", "pre-grasp")?;
             // The carry keeps the grasp's orientation: check the path is reachable with it.
             let grasp = c.fingertip_target(arm, traj.pick, 0.0, b0);
+            let at = |centre: [f64; 3]| {
+                let offset = Vector3::from(centre) - Vector3::from(traj.pick);
+                se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset))
+            };
+            // The place on its own first, so that an unreachable place is named as such.
+            c.solve_ik_seeded(arm, &at(traj.place), "trajectory.place", "place")?;
             let mut q = c.solve_ik(arm, &grasp, &c.pregrasp_q[arm], "trajectory.pick", "grasp")?;
             for k in 1..=REACH_SAMPLES {
                 let s = k as f64 / REACH_SAMPLES as f64;
-                let centre = traj.reference(s * traj.duration).position;
-                let offset = Vector3::from(centre) - Vector3::from(traj.pick);
-                let pose = se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset));
                 let what = if k == REACH_SAMPLES { "place" } else { "carry" };
-                q = c.solve_ik(arm, &pose, &q, "trajectory", what)?;
+                q = c.solve_ik(arm, &at(traj.reference(s * traj.duration).position), &q, "trajectory", what)?;
             }
         }
         Ok(c)

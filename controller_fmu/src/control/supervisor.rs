@@ -130,6 +130,9 @@ pub enum Failure {
 }
 
 impl Failure {
+    /// All failures, in order of their codes (1, 2, …).
+    pub const ALL: [Failure; 4] = [Failure::Dropped, Failure::Slipped, Failure::MissedTarget, Failure::Unstable];
+
     /// Snake-case name.
     pub fn name(self) -> &'static str {
         match self {
