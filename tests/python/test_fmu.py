@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -78,7 +79,6 @@ def test_state_serialization_and_errors_through_ctypes():
     import shutil
     from ctypes import byref
 
-    import pytest
     from fmpy import extract
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -145,6 +145,91 @@ def test_state_serialization_and_errors_through_ctypes():
         assert (name, status, category) == ("ctypes", 3, "logStatusError")
         assert text.startswith("fmi2DoStep: currentCommunicationPoint = 0.123 does not match"), text
         fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def test_fmpy_simulate_cli_with_an_input_csv(tmp_path):
+    """`fmpy simulate` (the command line) runs the FMU standalone for 1 s from an input CSV."""
+    md = read_model_description(FMU)
+    pose = [0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0]
+    overrides = {f"arm{a}.q[{j + 1}]": q for a in (1, 2) for j, q in enumerate(pose)}
+    signals = constant_inputs(md, overrides, 1.0)
+    csv_in = tmp_path / "inputs.csv"
+    header = ",".join(f'"{n}"' for n in signals.dtype.names)
+    np.savetxt(csv_in, signals.view((np.float64, len(signals.dtype.names))), delimiter=",", header=header, comments="")
+    csv_out = tmp_path / "outputs.csv"
+    outputs = [f"arm{a}.tau[{j}]" for a in (1, 2) for j in range(1, 8)] + ["mass_estimate"]
+    fmpy_cli = Path(sys.executable).parent / "fmpy"
+    subprocess.run(
+        [str(fmpy_cli), "simulate", FMU, "--stop-time", "1.0", "--output-interval", str(1.0 / 240.0),
+         "--input-file", str(csv_in), "--output-file", str(csv_out), "--output-variables", *outputs],
+        capture_output=True, text=True, check=True,
+    )
+    table = np.genfromtxt(csv_out, delimiter=",", names=True, deletechars="")
+    assert len(table) >= 240
+    assert abs(table["time"][-1] - 1.0) < 1e-9
+    tau = np.array([table[n] for n in outputs[:14]])
+    assert np.all(np.isfinite(tau))
+    assert np.max(np.abs(tau[:, -1])) > 1.0  # the arms are driven at the end
+
+
+def _slave(name, messages):
+    """An instantiated FMU2Slave whose logger appends (status, text) to `messages`."""
+    from ctypes import byref
+
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
+
+    md = read_model_description(FMU)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, msg: messages.append((status, msg.decode())))
+    addLoggerProxy(byref(callbacks))
+    unzipdir = extract(FMU)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.instantiate(callbacks=callbacks)
+    fmu._keep = callbacks  # the logger must outlive the instance
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr, unzipdir
+
+
+
+@pytest.mark.parametrize(
+    "case, needle",
+    [
+        ("step_before_initialization", "fmi2DoStep"),
+        ("nan_input", "arm1.q[3]"),
+        ("zero_step", "communicationStepSize"),
+        ("negative_squeeze_mass", "squeeze_mass_kg"),
+        ("mu_zero", "force_closure.mu"),
+    ],
+)
+def test_each_bad_input_is_an_error_with_a_message_through_fmpy(case, needle):
+    import shutil
+
+    from fmpy.fmi1 import FMICallException
+
+    messages = []
+    fmu, vr, unzipdir = _slave(case, messages)
+    h = 1.0 / 240.0
+    try:
+        with pytest.raises(FMICallException) as error:
+            if case == "step_before_initialization":
+                fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=h)
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            if case == "negative_squeeze_mass":
+                fmu.setReal([vr["squeeze_mass_kg"]], [-1.0])
+            if case == "mu_zero":
+                fmu.setReal([vr["force_closure.mu"]], [0.0])
+            fmu.exitInitializationMode()
+            if case == "nan_input":
+                fmu.setReal([vr["arm1.q[3]"]], [float("nan")])
+            fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0 if case == "zero_step" else h)
+        assert error.value.status == 3  # fmi2Error
+        assert any(status == 3 and needle in text for status, text in messages), messages
         fmu.freeInstance()
     finally:
         shutil.rmtree(unzipdir, ignore_errors=True)
