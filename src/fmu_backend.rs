@@ -21,9 +21,9 @@ use controller_fmu::control::{Inputs, Outputs, Params};
 use controller_fmu::ports::{Causality, PortData, Variable, variable_named};
 use fmi::fmi2::Fmi2Error;
 use fmi::fmi2::import::Fmi2Import;
-use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
+use fmi::fmi2::instance::{CoSimulation, Common, FmuState, InstanceCS};
 use fmi::schema::fmi2::{Causality as XmlCausality, ScalarVariableElement};
-use fmi::traits::{FmiImport, FmiInstance};
+use fmi::traits::{FmiImport, FmiInstance, FmiStatus};
 
 use crate::master::ControllerBackend;
 
@@ -188,6 +188,24 @@ impl FmuBackend {
         self.integer_output_vrs = self.integer_outputs.iter().map(|v| v.vr).collect();
         self.integer_output_values = vec![0; self.integer_outputs.len()];
         Ok(())
+    }
+
+    /// The FMU's whole state now (`fmi2GetFMUstate`), to go back to with [`Self::restore_state`].
+    ///
+    /// # Errors
+    /// If the FMU refuses (with its log).
+    pub fn save_state(&mut self) -> Result<FmuState> {
+        let r = self.instance.get_fmu_state();
+        self.check(r, || "fmi2GetFMUstate".into())
+    }
+
+    /// Go back to a state saved by [`Self::save_state`] (`fmi2SetFMUstate`).
+    ///
+    /// # Errors
+    /// If the FMU refuses (with its log).
+    pub fn restore_state(&mut self, state: &FmuState) -> Result<()> {
+        let r = self.instance.set_fmu_state(state).ok().map(drop);
+        self.check(r, || "fmi2SetFMUstate".into())
     }
 
     /// `r`, or an error naming the call (`what`, formatted only on failure) with the FMU's log.

@@ -3,6 +3,7 @@
 pub mod error;
 pub mod inspect;
 pub mod fmu_backend;
+pub mod bench;
 pub mod master;
 pub mod record;
 pub mod plot;

@@ -113,8 +113,9 @@ pub struct Episode {
 /// # Errors
 /// If the plant refuses the scene or a step, or the backend refuses a step.
 pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, scenario: &Scenario) -> Result<Episode> {
-    let wall = Instant::now();
     plant.reset(&scenario.scene).context("plant reset")?;
+    // The wall time of the loop alone: the scene's compilation at reset is not stepping.
+    let wall = Instant::now();
     let h = scenario.controller.control_step;
     let steps = (scenario.duration() / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);

@@ -49,3 +49,8 @@ pub fn write_scene_xml(spec: &SceneSpec, path: impl AsRef<Path>) -> Result<(), W
     std::fs::write(path, xml)?;
     Ok(())
 }
+
+/// The version of the MuJoCo library this plant is linked against (e.g. "3.17.0").
+pub fn mujoco_version() -> &'static str {
+    mujoco_rs::mujoco_version()
+}

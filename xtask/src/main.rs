@@ -5,6 +5,7 @@
 //!   Idempotent: a second run only re-checks the hash. Also makes sure libclang is there for
 //!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
+//! * `bench-report`: `docs/performance.md` from `parcel-lift bench` (see `src/bench.rs`).
 //! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
 //!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
 //!   (created on first use).
@@ -26,6 +27,8 @@ Tasks:
           and install libclang (Debian libclang1-14) for the fmi crate if it is missing
   fmu     build target/fmu/parcel_lift_controller.fmu
   test    setup, build the FMU, run every test of the workspace, then the fmpy tests
+  bench-report
+          build the FMU and the release CLI, run `parcel-lift bench --report docs/performance.md`
   help    this text
 ";
 
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
         "setup" => setup::run().and_then(|_| libclang::run()),
         "fmu" => fmu::run().map(|path| println!("{}", path.display())),
         "test" => run_tests(),
+        "bench-report" => bench_report(),
         "help" | "--help" | "-h" => {
             print!("{HELP}");
             Ok(())
@@ -67,6 +71,24 @@ fn run_tests() -> Result<()> {
     println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
     result?;
     python::run_tests(&path)
+}
+
+/// `docs/performance.md` from `parcel-lift bench` (release build, the FMU just built).
+fn bench_report() -> Result<()> {
+    setup::run()?;
+    libclang::run()?;
+    let fmu = fmu::run()?;
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let status = Command::new(&cargo)
+        .args(["run", "--release", "--", "bench", "--report", "docs/performance.md", "--fmu"])
+        .arg(&fmu)
+        .current_dir(setup::workspace_root())
+        .status()
+        .with_context(|| format!("could not start `{cargo}`"))?;
+    if !status.success() {
+        bail!("`parcel-lift bench` failed ({status})");
+    }
+    Ok(())
 }
 
 /// Passed and failed tests, summed over cargo's `test result:` lines.
