@@ -845,7 +845,48 @@ fn scatter_vector<const N: usize>(v: &SVector<f64, N>, dofs: &[usize; N]) -> (SV
     (out, SVector::zeros())
 }
 
-/// Smallest singular value of a 6×N Jacobian, from the eigenvalues of `J Jᵀ`.
+/// Smallest singular value of a 6×N Jacobian, from the eigenvalues of `J Jᵀ`. (About 13 000
+/// instructions a call, a quarter of the control step by callgrind; power iteration on
+/// `(J Jᵀ)⁻¹` from a fixed start missed by up to 20 % where the start was nearly orthogonal to
+/// the eigenvector, and repeated squaring, exact to 4e-5, cost as much.)
 fn sigma_min<const N: usize>(j: &SMatrix<f64, 6, N>) -> f64 {
     (j * j.transpose()).symmetric_eigenvalues().min().max(0.0).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Arm, ChainMode as ModelChain};
+
+    /// σ_min from the eigenvalues of J Jᵀ against nalgebra's SVD, over 2000 configurations of the
+    /// 7-joint and the locked-A3 arm (xorshift-seeded, joint angles within ±2 rad), and at the
+    /// upright singularity.
+    #[test]
+    fn sigma_min_matches_the_svd() {
+        let arm7 = Arm::<7>::iiwa14(ModelChain::Full7).unwrap();
+        let arm6 = Arm::<6>::iiwa14(ModelChain::LockedA3).unwrap();
+        let mut x = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
+        let mut worst = 0.0f64;
+        for _ in 0..1000 {
+            let q7 = SVector::<f64, 7>::from_fn(|_, _| uniform());
+            let j7 = *arm7.kinematics(&q7).jacobian_body();
+            let q6 = SVector::<f64, 6>::from_fn(|_, _| uniform());
+            let j6 = *arm6.kinematics(&q6).jacobian_body();
+            let exact7 = j7.svd(false, false).singular_values.min();
+            let exact6 = j6.svd(false, false).singular_values.min();
+            for (got, exact) in [(sigma_min(&j7), exact7), (sigma_min(&j6), exact6)] {
+                worst = worst.max((got - exact).abs() / exact.max(1e-3));
+            }
+        }
+        eprintln!("σ_min: worst relative error against the SVD {worst:e}");
+        assert!(worst < 1e-6, "worst relative error {worst:e}");
+        let upright = *arm6.kinematics(&SVector::zeros()).jacobian_body();
+        assert!(sigma_min(&upright) < 1e-6, "{}", sigma_min(&upright));
+    }
 }
