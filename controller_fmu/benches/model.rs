@@ -1,5 +1,6 @@
 //! The robot model's per-θ cost, one arm, both chain modes: the controller's combination
-//! (FK + J_b + M + g + Λ, η) and each stage and quantity separately.
+//! (FK + J_b + M + g + Λ, η) and each stage and quantity separately, and the hybrid
+//! controller's projection P (eq. 3.28).
 
 use std::hint::black_box;
 
@@ -28,6 +29,15 @@ fn bench_arm<const N: usize>(c: &mut Criterion, name: &str, arm: &Arm<N>, theta:
     group.bench_function("mass_matrix (one-shot, = state)", |b| b.iter(|| arm.mass_matrix(black_box(&theta))));
     group.bench_function("gravity_forces (one-shot, = state)", |b| b.iter(|| arm.gravity_forces(black_box(&theta))));
     group.bench_function("task_space from state (Λ, η)", |b| b.iter(|| black_box(&state).task_space()));
+    // eq. 3.28: P = I − Aᵀ(AΛ⁻¹Aᵀ)⁻¹AΛ⁻¹ for the push constraint along the tool's x.
+    let task = state.task_space().expect("regular");
+    let lambda_inv = task.inertia().try_inverse().expect("Λ invertible");
+    let a = controller_fmu::control::hybrid::constraint_body(&kin.pose()
+        .fixed_view::<3, 3>(0, 0)
+        .into_owned(), &nalgebra::Vector3::x());
+    group.bench_function("motion_projection P (eq. 3.28)", |b| {
+        b.iter(|| controller_fmu::control::hybrid::motion_projection(black_box(&a), black_box(&lambda_inv)))
+    });
     group.bench_function("coriolis_forces (RNEA)", |b| b.iter(|| arm.coriolis_forces(black_box(&state), black_box(&qd))));
     group.bench_function("inverse_dynamics (RNEA)", |b| {
         b.iter(|| arm.inverse_dynamics(black_box(&state), &qd, &tau, arm.gravity_base(), &f_tip))
