@@ -288,3 +288,32 @@ pub fn machine_description() -> String {
         mujoco_plant::mujoco_version()
     )
 }
+
+/// What the profile shows, for the report: instruction counts (callgrind, which does not depend
+/// on the machine's load) of `examples/profile_controller_step.rs` at the commit that added it.
+pub const PROFILE_NOTES: &str = r#"## Where the time goes (callgrind)
+
+Instruction counts do not depend on the machine's load; wall times on a shared 2-core machine
+do. `valgrind --tool=callgrind --toggle-collect='*Controller*step*'
+target/release/examples/profile_controller_step` (the benchmark episode, then its carry
+replayed 20 times, ≈ 12 400 steps) gives ≈ 51 000 instructions per control step for both arms
+(locked A3, full dynamics, adaptive):
+
+| part of `Controller::step` | share of its instructions |
+| --- | --- |
+| robot model: `Arm::state` (FK, J_s, J_b, CRBA M, g) | 31 % (FK alone 15 %) |
+| Coriolis forces (RNEA) | 8 % |
+| σ_min of J_b (symmetric eigenvalues of J_b J_bᵀ, a diagnostic output) | 25 % |
+| hybrid force/position law (Cholesky of M, Λ, P, pose log, adjoints) | 19 % |
+| copies of the per-arm model evaluations and outputs (memcpy) | 10 % |
+| force closure, estimator, supervisor, trajectory | the rest (≈ 7 %) |
+
+The 3 µs target for a 7-DoF step of both arms needs ≈ 12 000 instructions: a quarter of this.
+The model is already allocation-free and static-sized; what is left is arithmetic. Cheaper
+σ_min estimates were tried and measured: power iteration on (J Jᵀ)⁻¹ from a fixed start missed
+by up to 20 % (a start nearly orthogonal to the eigenvector), repeated squaring was exact to
+4e-5 but cost as much as the eigen-decomposition, bisection on the Cholesky test needs ~40
+factorizations for 1e-6 and costs as much again. MuJoCo's `mj_step` is ≈ 140 000 instructions
+per 1/960 s substep (collision, the elliptic-cone Newton solver, RNE): four of them per
+control step are ≈ 90 % of the closed loop, so the real-time factor is set by the plant.
+"#;
