@@ -48,7 +48,7 @@ impl Default for Scenario {
 
 impl Scenario {
     /// Make the controller's view of the world agree with the scene: parcel size, pick and
-    /// place on the floor, fingertip radius, base spacing, gravity and μ.
+    /// place on the floor, fingertip radius, base spacing, gravity, μ and μ_t.
     pub fn consistent(mut self) -> Self {
         let s = &self.scene;
         let pick = s.parcel_start_xy;
@@ -57,6 +57,7 @@ impl Scenario {
         c.base_half_spacing = s.base_half_spacing;
         c.gravity = s.gravity;
         c.force_closure.mu = s.mu;
+        c.force_closure.mu_torsion = s.torsional_friction;
         self.controller = c;
         self
     }
@@ -92,6 +93,10 @@ pub struct Summary {
     pub mass_true_kg: f64,
     pub mass_estimate_kg: f64,
     pub max_slip_m: f64,
+    /// Largest turn of the parcel about the grasp axis during the carry (rad).
+    pub max_parcel_spin_rad: f64,
+    /// Largest internal (squeeze) force commanded (N).
+    pub max_internal_force_n: f64,
     pub max_force_tracking_error_rel: f64,
     pub max_joint_velocity_rad_s: [[f64; 7]; 2],
     pub max_joint_torque_nm: [[f64; 7]; 2],
@@ -203,6 +208,8 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
         mass_true_kg: scenario.scene.parcel_mass,
         mass_estimate_kg: mass_estimate,
         max_slip_m: samples.iter().map(|s| s.outputs.slip).fold(0.0, f64::max),
+        max_parcel_spin_rad: samples.iter().map(|s| s.outputs.parcel_spin.abs()).fold(0.0, f64::max),
+        max_internal_force_n: samples.iter().map(|s| s.outputs.force_internal).fold(0.0, f64::max),
         max_force_tracking_error_rel: force_error,
         max_joint_velocity_rad_s: max_v,
         max_joint_torque_nm: max_t,

@@ -146,6 +146,7 @@ pub struct Port {
 /// Units: name and SI base-unit exponents (kg, m, s, rad).
 pub const UNITS: &[(&str, [i32; 4])] = &[
     ("m", [0, 1, 0, 0]),
+    ("m/s", [0, 1, -1, 0]),
     ("rad", [0, 0, 0, 1]),
     ("rad/s", [0, 0, -1, 1]),
     ("N", [1, 1, -2, 0]),
@@ -281,6 +282,7 @@ pub static PORTS: &[Port] = &[
     real!(output "arm2.fingertip_position", XYZ, Some("m"), "Arm 2's fingertip centre from the model's kinematics, world frame", |d, k| d.outputs.fingertip_position[1][k]),
     real!(output "arm1.pose_error", TWIST, None, "Arm 1's pose error X_e in twist order [ω; v] (rad, m)", |d, k| d.outputs.pose_error[0][k]),
     real!(output "arm2.pose_error", TWIST, None, "Arm 2's pose error X_e in twist order [ω; v] (rad, m)", |d, k| d.outputs.pose_error[1][k]),
+    real!(output "parcel_spin", SCALAR, Some("rad"), "Turn of the parcel about the grasp axis (x) since lift-off", |d, _| d.outputs.parcel_spin),
     real!(output "slip", SCALAR, Some("m"), "Slip of the parcel relative to the fingertips since lift-off", |d, _| d.outputs.slip),
     real!(output "arm1.sigma_min", SCALAR, None, "Smallest singular value of arm 1's task Jacobian", |d, _| d.outputs.sigma_min[0]),
     real!(output "arm2.sigma_min", SCALAR, None, "Smallest singular value of arm 2's task Jacobian", |d, _| d.outputs.sigma_min[1]),
@@ -300,6 +302,12 @@ pub static PORTS: &[Port] = &[
         |d| d.params.force_closure.eq34, [Eq34Form::Physics, Eq34Form::Thesis]),
     real!(param "force_closure.kp_x", SCALAR, Some("1/s2"), "Proportional gain of the x position loop (eq. 3.6)", |d, _| d.params.force_closure.kp_x),
     real!(param "force_closure.kd_x", SCALAR, Some("1/s"), "Derivative gain of the x position loop (eq. 3.6)", |d, _| d.params.force_closure.kd_x),
+    real!(param "force_closure.mu_torsion", SCALAR, Some("m"), "Torsional friction coefficient between fingertip and parcel: a contact holds at most mu_torsion times its normal force about its normal", |d, _| d.params.force_closure.mu_torsion),
+    real!(param "force_closure.spin_bandwidth", SCALAR, Some("rad/s"), "Bandwidth of the loop that holds the parcel's orientation about the grasp axis through torsional friction (0: off)", |d, _| d.params.force_closure.spin_bandwidth),
+    real!(param "force_closure.max_internal_force", SCALAR, Some("N"), "Upper bound of the internal force the torsional requirement or slip may demand (each fingertip pushes half)", |d, _| d.params.force_closure.max_internal_force),
+    real!(param "force_closure.slip_onset", SCALAR, Some("m"), "Slip between the fingertips since lift-off beyond which the parcel counts as sliding", |d, _| d.params.force_closure.slip_onset),
+    real!(param "force_closure.slip_speed", SCALAR, Some("m/s"), "Slip speed above which the parcel counts as sliding", |d, _| d.params.force_closure.slip_speed),
+    real!(param "force_closure.slip_time", SCALAR, Some("s"), "Time constant of the squeeze's growth toward safety times itself while the parcel slides", |d, _| d.params.force_closure.slip_time),
     enum_param!("squeeze_mass", "Mass in the squeeze law: 0 fixed (squeeze_mass_kg), 1 estimate_plus_margin (the estimate times 1 + squeeze_margin once trusted)",
         |d| d.params.squeeze_mass, [SqueezeMass::Fixed, SqueezeMass::EstimatePlusMargin]),
     real!(param "squeeze_mass_kg", SCALAR, Some("kg"), "Fixed squeeze mass; also the x-force mass of the non-adaptive controller", |d, _| d.params.squeeze_mass_kg),

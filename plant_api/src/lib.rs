@@ -42,7 +42,13 @@ pub struct SceneSpec {
     /// Default 0.8.
     pub mu: f64,
     /// Torsional (spin) friction coefficient between a fingertip and the parcel, m (MuJoCo's
-    /// convention: the spin torque limit is this times the normal force). Default 0.01 m.
+    /// convention: the spin torque limit is this times the normal force, a length of the order
+    /// of the contact patch's radius). Default 0.02 m: a soft pad pressed nearly flat over the
+    /// 4 cm fingertip (a uniformly loaded circular patch of radius a holds (2/3)·μ·a·N, so
+    /// 0.02 m at μ = 0.8 is a ≈ 3.7 cm); a firm rubber sphere at these loads has 0.005–0.01 m.
+    /// At 0.01 m the parcels of thesis table 4.4 with their centre of mass 7.5 cm off the grasp
+    /// axis need more squeeze to hold (m g d / μ_t: 515 N for 7 kg) than the arms can give
+    /// without A4 reaching its torque limit; see `docs/results.md`.
     pub torsional_friction: f64,
     /// Rolling friction coefficient between a fingertip and the parcel, m. Default 0.
     pub rolling_friction: f64,
@@ -52,7 +58,11 @@ pub struct SceneSpec {
     /// Fingertip sphere radius, m. Default 0.04.
     pub fingertip_radius: f64,
     /// Half the distance between the arm bases, m: arm 1's base is at `(−d, 0, 0)` with the
-    /// world's orientation, arm 2's at `(+d, 0, 0)` rotated by π about z. Default 0.9.
+    /// world's orientation, arm 2's at `(+d, 0, 0)` rotated by π about z. Default 0.78: at 0.9
+    /// the grasp of thesis table 4.5's parcels at x = 0.2 m lies beyond arm 1's reach (the
+    /// fingertip 1.07 m from A2 for the 0.2 m parcel, against the iiwa's 0.42 + 0.40 + 0.186 =
+    /// 1.006 m), and at 0.82 it is reached only fully stretched (smallest singular value of the
+    /// Jacobian near 0, the push chatters).
     pub base_half_spacing: f64,
     /// Physics timestep, s. Default 1/960.
     pub timestep: f64,
@@ -70,11 +80,11 @@ impl Default for SceneSpec {
             parcel_com_offset: [0.0; 3],
             parcel_start_xy: [0.0, -0.4],
             mu: 0.8,
-            torsional_friction: 0.01,
+            torsional_friction: 0.02,
             rolling_friction: 0.0,
             floor_friction: 1.0,
             fingertip_radius: 0.04,
-            base_half_spacing: 0.9,
+            base_half_spacing: 0.78,
             timestep: 1.0 / 960.0,
             gravity: [0.0, 0.0, -9.81],
             arm_start_q: [[0.0; N_JOINTS]; N_ARMS],
@@ -341,11 +351,11 @@ mod tests {
         assert_eq!(s.parcel_start_xy, [0.0, -0.4]);
         assert_eq!(s.mu, 0.8);
         assert_eq!(s.fingertip_radius, 0.04);
-        assert_eq!(s.base_half_spacing, 0.9);
+        assert_eq!(s.base_half_spacing, 0.78);
         assert_eq!(s.timestep, 1.0 / 960.0);
         assert_eq!(s.gravity, [0.0, 0.0, -9.81]);
-        assert_eq!(s.base_position(0), [-0.9, 0.0, 0.0]);
-        assert_eq!(s.base_position(1), [0.9, 0.0, 0.0]);
+        assert_eq!(s.base_position(0), [-0.78, 0.0, 0.0]);
+        assert_eq!(s.base_position(1), [0.78, 0.0, 0.0]);
     }
 
     /// Every invalid field is rejected, and the message names it.

@@ -1,11 +1,14 @@
 //! The controller of both arms as one pure step function: `Controller::new(Params)` and
 //! `Controller::step(&Inputs, h, &mut Outputs)`. No allocation, no I/O, no clock inside `step`.
 
-use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix4, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 use super::estimator::{filter_mass, mass_sample};
-use super::force_closure::{external_force_x, required_internal_force, split_push_forces};
+use super::force_closure::{
+    external_force_x, required_internal_force, slip_internal_force, spin_holding_moment, split_push_forces,
+    torsional_internal_force,
+};
 use super::hybrid::{ArmDynamics, HybridState, HybridTarget, HybridTorques, constraint_body, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::{ChainMode, ParamError, Params, SqueezeMass};
@@ -24,6 +27,11 @@ const A3: usize = 2;
 const LIFT_OFF_HEIGHT: f64 = 0.003;
 /// Points along the carry at which `Controller::new` checks the reach.
 const REACH_SAMPLES: usize = 8;
+/// How far inside its position limits every joint must stay at the poses `Controller::new`
+/// checks (rad).
+pub const JOINT_LIMIT_MARGIN: f64 = 0.15;
+/// Smallest singular value of the task Jacobian at the poses `Controller::new` checks.
+pub const MIN_SIGMA: f64 = 0.03;
 
 /// Everything the controller reads in one step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -84,6 +92,8 @@ pub struct Outputs {
     pub pose_error: [[f64; 6]; 2],
     /// Slip of the parcel relative to the fingertips since lift-off (m).
     pub slip: f64,
+    /// Turn of the parcel about the grasp axis (world x) since lift-off (rad).
+    pub parcel_spin: f64,
     /// Smallest singular value of each arm's task Jacobian.
     pub sigma_min: [f64; 2],
 }
@@ -145,6 +155,29 @@ pub struct ControllerSnapshot {
     pub started: bool,
     pub mass_estimate_arm: [f64; 2],
     pub lift_slip_ref: [f64; 2],
+    pub grip: GripState,
+}
+
+/// The grip during the carry: the parcel's turn about the grasp axis and the moment that holds
+/// it, its slip between the fingertips and the squeeze that stops it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GripState {
+    /// Parcel orientation at lift-off, `[w, x, y, z]`.
+    pub reference: [f64; 4],
+    /// The last step's turn about the grasp axis (rad).
+    pub last_spin: f64,
+    /// ∫ turn dt (rad·s).
+    pub integral: f64,
+    /// The moment the spin loop asks of the two contacts (N·m), before the bound of what they
+    /// hold at their present normal forces; it sets the torsional squeeze.
+    pub moment_demand: f64,
+    /// The moment both fingertips were asked to exert, within that bound (N·m, about +x).
+    pub moment: f64,
+    /// The last step's slip of the parcel between the fingertips since lift-off (m).
+    pub last_slip: f64,
+    /// The internal force that slip has demanded so far (N), see
+    /// [`slip_internal_force`](super::force_closure::slip_internal_force).
+    pub slip_force: f64,
 }
 
 /// The controller of both arms.
@@ -157,6 +190,8 @@ pub struct Controller {
     models_locked: [Arm<6>; 2],
     push: [Vector3<f64>; 2],
     pregrasp_q: [SVector<f64, 7>; 2],
+    /// Each arm's tool pitch (rad), chosen at construction for reach.
+    tool_pitch: [f64; 2],
     timeline: Timeline,
     arms: [ArmState; 2],
     phase: Phase,
@@ -164,6 +199,7 @@ pub struct Controller {
     started: bool,
     mass_estimate_arm: [f64; 2],
     lift_slip_ref: [f64; 2],
+    grip: GripState,
 }
 
 impl Controller {
@@ -207,6 +243,7 @@ impl Controller {
             models_locked,
             push,
             pregrasp_q: [SVector::zeros(); 2],
+            tool_pitch: [params.tool_pitch; 2],
             timeline: Timeline::new(&params.schedule, params.trajectory.duration),
             arms: [ArmState::default(); 2],
             phase: Phase::PreGrasp,
@@ -214,25 +251,82 @@ impl Controller {
             started: false,
             mass_estimate_arm: [0.0; 2],
             lift_slip_ref: [0.0; 2],
+            grip: GripState::default(),
         };
-        let traj = params.trajectory;
-        let b0 = params.tool_pitch;
         for arm in 0..2 {
-            let pre = c.fingertip_target(arm, traj.pick, params.schedule.clearance, b0);
-            c.pregrasp_q[arm] = c.solve_ik_seeded(arm, &pre, "trajectory.pick", "pre-grasp")?;
-            // The carry keeps the grasp's orientation: check the path is reachable with it.
-            let grasp = c.fingertip_target(arm, traj.pick, 0.0, b0);
-            let mut q = c.solve_ik(arm, &grasp, &c.pregrasp_q[arm], "trajectory.pick", "grasp")?;
-            for k in 1..=REACH_SAMPLES {
-                let s = k as f64 / REACH_SAMPLES as f64;
-                let centre = traj.reference(s * traj.duration).position;
-                let offset = Vector3::from(centre) - Vector3::from(traj.pick);
-                let pose = se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset));
-                let what = if k == REACH_SAMPLES { "place" } else { "carry" };
-                q = c.solve_ik(arm, &pose, &q, "trajectory", what)?;
+            // The configured pitch first; where the arm cannot do the whole task with it (a
+            // parcel far from or near to its base), the next pitch that it can.
+            let mut first_error = None;
+            for pitch in tool_pitch_candidates(params.tool_pitch) {
+                match c.check_reach(arm, pitch) {
+                    Ok(q) => {
+                        (c.pregrasp_q[arm], c.tool_pitch[arm]) = (q, pitch);
+                        first_error = None;
+                        break;
+                    }
+                    // Report why the configured pitch fails: the others are fallbacks.
+                    Err(e) => first_error = first_error.or(Some(e)),
+                }
+            }
+            if let Some(e) = first_error {
+                return Err(e);
             }
         }
         Ok(c)
+    }
+
+    /// Solve the inverse kinematics of `arm`'s pre-grasp, grasp, carry and place poses with the
+    /// tool pitched down by `pitch`; the pre-grasp configuration, or why a pose is out of reach.
+    fn check_reach(&self, arm: usize, pitch: f64) -> Result<SVector<f64, 7>, ParamError> {
+        let traj = self.params.trajectory;
+        let pre = self.fingertip_target(arm, traj.pick, self.params.schedule.clearance, pitch);
+        let pregrasp = self.solve_ik_seeded(arm, &pre, "trajectory.pick", "pre-grasp")?;
+        self.clear_of_joint_limits(arm, &pregrasp, "trajectory.pick", "pre-grasp")?;
+        // The carry keeps the grasp's orientation: check the path is reachable with it.
+        let grasp = self.fingertip_target(arm, traj.pick, 0.0, pitch);
+        let mut q = self.solve_ik(arm, &grasp, &pregrasp, "trajectory.pick", "grasp")?;
+        self.clear_of_joint_limits(arm, &q, "trajectory.pick", "grasp")?;
+        for k in 1..=REACH_SAMPLES {
+            let s = k as f64 / REACH_SAMPLES as f64;
+            let centre = traj.reference(s * traj.duration).position;
+            let offset = Vector3::from(centre) - Vector3::from(traj.pick);
+            let pose = se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset));
+            let what = if k == REACH_SAMPLES { "place" } else { "carry" };
+            q = self.solve_ik(arm, &pose, &q, "trajectory", what)?;
+            self.clear_of_joint_limits(arm, &q, "trajectory", what)?;
+        }
+        Ok(pregrasp)
+    }
+
+    /// An inverse-kinematics solution is clamped into the joint limits, but the task-space
+    /// controller between two checked poses is not: a pose solved within
+    /// `JOINT_LIMIT_MARGIN` of a limit (A5 at −2.96 of ±2.967 rad for the 0.3 m parcel at
+    /// x = 0.1 m, near arm 2) runs into it mid-carry and flips the wrist.
+    /// Likewise a pose solved near a singularity (the arm stretched, or A6 near 0 with the
+    /// wrist straight) is reached, but the push chatters there and the carry passes through
+    /// it: the task Jacobian's smallest singular value must be at least `MIN_SIGMA`.
+    fn clear_of_joint_limits(&self, arm: usize, q: &SVector<f64, 7>, parameter: &'static str, what: &'static str) -> Result<(), ParamError> {
+        let l = self.models[arm].limits();
+        let unreachable = |reason: String| Err(ParamError::Unreachable { parameter, arm: arm + 1, what, reason });
+        if let Some(j) = (0..7).find(|&j| q[j] < l.position_lower[j] + JOINT_LIMIT_MARGIN || q[j] > l.position_upper[j] - JOINT_LIMIT_MARGIN) {
+            return unreachable(format!("A{} at {:.3} rad is within {JOINT_LIMIT_MARGIN} rad of its limit", j + 1, q[j]));
+        }
+        let state = self.models[arm].state(q);
+        let jacobian = state.kinematics().jacobian_body();
+        let sigma = match self.params.chain {
+            ChainMode::LockedA3 => sigma_min(&SMatrix::<f64, 6, 6>::from_fn(|r, c| jacobian[(r, LOCKED_A3_DOFS[c])])),
+            ChainMode::Full7 => sigma_min(jacobian),
+        };
+        if sigma < MIN_SIGMA {
+            return unreachable(format!("near a singularity (smallest singular value {sigma:.3} < {MIN_SIGMA})"));
+        }
+        Ok(())
+    }
+
+    /// The tool pitch each arm runs with: `tool_pitch`, or the first of
+    /// [`tool_pitch_candidates`] with which the arm reaches the whole task.
+    pub fn tool_pitch(&self) -> [f64; 2] {
+        self.tool_pitch
     }
 
     /// The parameters this controller runs with.
@@ -253,6 +347,7 @@ impl Controller {
         self.started = false;
         self.mass_estimate_arm = [0.0; 2];
         self.lift_slip_ref = [0.0; 2];
+        self.grip = GripState::default();
     }
 
     /// The controller's mutable state: everything [`step`](Self::step) changes, for saving
@@ -275,6 +370,7 @@ impl Controller {
             started: self.started,
             mass_estimate_arm: self.mass_estimate_arm,
             lift_slip_ref: self.lift_slip_ref,
+            grip: self.grip,
         }
     }
 
@@ -297,6 +393,7 @@ impl Controller {
         self.started = snapshot.started;
         self.mass_estimate_arm = snapshot.mass_estimate_arm;
         self.lift_slip_ref = snapshot.lift_slip_ref;
+        self.grip = snapshot.grip;
     }
 
     /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
@@ -442,7 +539,44 @@ impl Controller {
         // The squeezed parcel moves with the fingertips along x.
         let parcel_vx = 0.5 * (0..2).map(|arm| fingertip_velocity_world(&evals[arm], &qd[arm]).x).sum::<f64>();
 
-        let f_internal = required_internal_force(&p.force_closure, squeeze_mass, reference.acceleration);
+        let f_eq34 = required_internal_force(&p.force_closure, squeeze_mass, reference.acceleration);
+        // The parcel's turn about the grasp axis, held through torsional friction.
+        let mut spin_moment = 0.0;
+        let last_spin_moment = self.grip.moment; // what the last step's torques exerted
+        if phase == Phase::Carry && self.failure.is_none() {
+            let fc = &p.force_closure;
+            let spin = spin_about_x(&self.grip.reference, &inputs.parcel_quat);
+            let rate = (spin - self.grip.last_spin) / h;
+            let integral = self.grip.integral + spin * h;
+            let demand = spin_holding_moment(fc, squeeze_mass, &p.parcel_size, spin, rate, integral);
+            // What the two contacts hold now; beyond it they would slip and spin the tools.
+            let capacity = fc.mu_torsion * (inputs.normal_force[0].max(0.0) + inputs.normal_force[1].max(0.0));
+            spin_moment = demand.clamp(-capacity, capacity);
+            // Anti-windup: integrate only while the contacts can carry the demand.
+            let integral = if demand.abs() <= capacity { integral } else { self.grip.integral };
+            // A parcel sliding between the fingertips needs more squeeze than eq. 3.4 gave it.
+            let slip = self.carry_slip(inputs, out);
+            let slip_rate = (slip - self.grip.last_slip) / h;
+            let slip_force = slip_internal_force(fc, self.grip.slip_force, f_eq34, slip, slip_rate, h);
+            self.grip = GripState {
+                last_spin: spin,
+                integral,
+                moment_demand: demand,
+                moment: spin_moment,
+                last_slip: slip,
+                slip_force,
+                ..self.grip
+            };
+            out.parcel_spin = spin;
+        }
+        // The squeeze carries the weight (eq. 3.4), the moment (its torsional analogue) and what
+        // slip asked for, the last two until the parcel is set down and released.
+        let f_internal = match phase {
+            Phase::Carry | Phase::Release => f_eq34
+                .max(torsional_internal_force(&p.force_closure, self.grip.moment_demand))
+                .max(self.grip.slip_force),
+            _ => f_eq34,
+        };
         let x_mass = if adaptive { m_hat.max(1.0) } else { p.squeeze_mass_kg };
         let (f_external, ramp) = match phase {
             Phase::Squeeze => (0.0, smooth_ramp(since / (0.5 * self.timeline.duration(phase)))),
@@ -458,13 +592,13 @@ impl Controller {
 
 
         if phase == Phase::Carry && self.failure.is_none() {
-            self.estimate_mass(&evals, &qd, inputs, h, out);
+            self.estimate_mass(&evals, &qd, inputs, last_spin_moment, h, out);
             self.check_carry(&reference, inputs, out);
         }
 
         for arm in 0..2 {
             let eval = &evals[arm];
-            let target = self.arm_target(arm, phase, since, &reference, inputs, push_force[arm], &eval.pose);
+            let target = self.arm_target(arm, phase, since, &reference, inputs, push_force[arm], 0.5 * spin_moment, &eval.pose);
             let torques = match (self.phase, target) {
                 (Phase::Failed, _) => Ok(hold_torques(eval, &qd[arm], self.params.joint.kd)),
                 (_, None) => Ok(self.joint_space_torques(arm, since, eval, &q[arm], &qd[arm])),
@@ -516,7 +650,7 @@ impl Controller {
             let pose = self.models[arm].forward_kinematics_world(&q[arm]);
             let half = 0.5 * self.params.parcel_size[0] + self.params.fingertip_radius;
             let nominal = Vector3::from(self.params.trajectory.pick) - self.push[arm] * half;
-            let rotation = self.tool_rotation(arm, &nominal, self.params.tool_pitch);
+            let rotation = self.tool_rotation(arm, &nominal, self.tool_pitch[arm]);
             let state = &mut self.arms[arm];
             state.hybrid.reset();
             state.segment_start = pose;
@@ -527,6 +661,7 @@ impl Controller {
         }
         if next == Phase::Carry {
             self.lift_slip_ref = self.parcel_minus_tips(inputs, &self.arms.map(|a| a.segment_start));
+            self.grip = GripState { reference: inputs.parcel_quat, ..GripState::default() };
         }
         self.phase = next;
     }
@@ -547,6 +682,7 @@ impl Controller {
     }
 
     /// The task-space target of `arm` in `phase`, or `None` for joint-space control.
+    #[allow(clippy::too_many_arguments)]
     fn arm_target(
         &self,
         arm: usize,
@@ -555,6 +691,7 @@ impl Controller {
         reference: &ParcelReference,
         inputs: &Inputs,
         push_force: f64,
+        spin_moment: f64,
         pose: &Matrix4<f64>,
     ) -> Option<HybridTarget> {
         let p = &self.params;
@@ -566,7 +703,7 @@ impl Controller {
         // Away from the placed parcel, translation only: the tool keeps its orientation.
         let retreat = |duration: f64| {
             let start = self.arms[arm].segment_start;
-            let mut goal = self.fingertip_target(arm, traj.place, sched.clearance, p.tool_pitch);
+            let mut goal = self.fingertip_target(arm, traj.place, sched.clearance, self.tool_pitch[arm]);
             goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(&start));
             goal[(1, 3)] = start[(1, 3)];
             goal[(2, 3)] = start[(2, 3)];
@@ -575,7 +712,7 @@ impl Controller {
         let duration = self.timeline.duration(phase);
         match phase {
             Phase::PreGrasp => None,
-            Phase::Approach => free(self.fingertip_target(arm, traj.pick, sched.contact_gap, p.tool_pitch), duration),
+            Phase::Approach => free(self.fingertip_target(arm, traj.pick, sched.contact_gap, self.tool_pitch[arm]), duration),
             Phase::Retreat => retreat(duration),
             Phase::Done => retreat(0.0),
             Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
@@ -598,7 +735,7 @@ impl Controller {
                 // parcel's centre line (a lever for gravity about the contact axis), or spin
                 // the parcel about that axis through torsional friction.
                 let rotation = match phase {
-                    Phase::Squeeze => self.tool_rotation(arm, &position, p.tool_pitch),
+                    Phase::Squeeze => self.tool_rotation(arm, &position, self.tool_pitch[arm]),
                     _ => state.carry_rotation,
                 };
                 // Along the push the position is force-controlled: desire where the tip is.
@@ -613,6 +750,8 @@ impl Controller {
                     push_direction: Some(push),
                     force: push_force,
                     measured_force: inputs.normal_force[arm],
+                    // About the grasp axis (world x), in the fingertip's frame.
+                    moment: se3::rotation(pose).transpose() * Vector3::x() * spin_moment,
                 };
                 Some(target)
             }
@@ -698,19 +837,37 @@ impl Controller {
     /// both fingertips push at least a quarter of the squeeze mass in newtons, and the carry is
     /// not in its last 10 % (before touch-down, when the floor takes over part of the load and
     /// the residual would hold the floor's reaction); frozen after that.
-    fn estimate_mass(&mut self, evals: &[ArmEval; 2], qd: &[SVector<f64, 7>; 2], inputs: &Inputs, h: f64, out: &mut Outputs) {
+    #[allow(clippy::too_many_arguments)]
+    fn estimate_mass(
+        &mut self,
+        evals: &[ArmEval; 2],
+        qd: &[SVector<f64, 7>; 2],
+        inputs: &Inputs,
+        spin_moment: f64,
+        h: f64,
+        out: &mut Outputs,
+    ) {
         let p = &self.params;
         let t_carry = inputs.time - self.timeline.start(Phase::Carry);
         let (s, _, _) = quintic_time_scaling(t_carry, p.trajectory.duration);
         let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + LIFT_OFF_HEIGHT;
         let squeezed = inputs.normal_force.iter().all(|&f| f > 0.25 * p.squeeze_mass_kg);
         let gate = lifted && squeezed && s <= 0.9;
+        // The normal force acts along the face's normal, which turns with the parcel: a parcel
+        // pitched by φ tilts a squeeze N into a vertical N sin φ that is not weight (300 N at 3°:
+        // 1.6 kg per arm).
+        let [w, x, y, z] = inputs.parcel_quat;
+        let parcel = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
         for arm in 0..2 {
             let e = &evals[arm];
             let qdd = (qd[arm] - self.arms[arm].last_qd) / h;
             let rotation = se3::rotation(&e.pose);
-            let a = constraint_body(&rotation, &self.push[arm]);
+            let a = constraint_body(&rotation, &(parcel * self.push[arm]));
             let f_tip = a * inputs.normal_force[arm];
+            // The tip's wrench on the parcel besides the weight it carries: the push, and the
+            // moment about the grasp axis that the last step asked for.
+            let moment = rotation.transpose() * Vector3::x() * (0.5 * spin_moment);
+            let f_tip = f_tip + se3::stack(&moment, &Vector3::zeros());
             let residual = self.arms[arm].last_tau - e.bias_robot - e.jacobian_body.transpose() * f_tip - e.mass_matrix_robot * qdd;
             // φ = J_vᵀ Rᵀ (a_tip − g): the payload's inertia and weight (eq. 3.38), with the tip's
             // acceleration differenced from its velocity rather than taken as J_v θ̈, which
@@ -737,7 +894,9 @@ impl Controller {
         }
     }
 
-    fn check_carry(&mut self, reference: &ParcelReference, inputs: &Inputs, out: &mut Outputs) {
+    /// Slip of the parcel relative to the fingertips (`out.fingertip_position`) since lift-off,
+    /// in the y–z plane (m).
+    fn carry_slip(&self, inputs: &Inputs, out: &Outputs) -> f64 {
         let poses = [0, 1].map(|arm| {
             let mut t = Matrix4::identity();
             t[(0, 3)] = out.fingertip_position[arm][0];
@@ -746,7 +905,11 @@ impl Controller {
             t
         });
         let now = self.parcel_minus_tips(inputs, &poses);
-        let slip = (now[0] - self.lift_slip_ref[0]).hypot(now[1] - self.lift_slip_ref[1]);
+        (now[0] - self.lift_slip_ref[0]).hypot(now[1] - self.lift_slip_ref[1])
+    }
+
+    fn check_carry(&mut self, reference: &ParcelReference, inputs: &Inputs, out: &mut Outputs) {
+        let slip = self.carry_slip(inputs, out);
         out.slip = slip;
         if inputs.parcel_position[2] < reference.position[2] - self.params.failure.drop_distance {
             self.fail(Failure::Dropped);
@@ -783,6 +946,26 @@ const ELBOW_UP_SEEDS: [[f64; 7]; 6] = [
     [0.0, 0.3, 0.0, -2.0, 0.0, 0.2, 0.0],
 ];
 
+/// The turn about the world x axis (the grasp axis) that takes orientation `reference` to
+/// `now` (unit quaternions `[w, x, y, z]`): the twist angle of `now · reference⁻¹` about x, in
+/// (−π, π].
+fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
+    let [w1, x1, y1, z1] = *now;
+    let [w0, x0, y0, z0] = *reference;
+    // now ⊗ conj(reference): the scalar part and the x part of the product.
+    let w = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0;
+    let x = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0;
+    let angle = 2.0 * x.atan2(w);
+    if angle > std::f64::consts::PI { angle - 2.0 * std::f64::consts::PI } else if angle <= -std::f64::consts::PI { angle + 2.0 * std::f64::consts::PI } else { angle }
+}
+
+/// Tool pitches tried in turn for reach: the configured one, then steeper (a parcel near the
+/// base: the wrist rises, away from A4's ±120° fold), then flatter (a parcel far away: the tool
+/// lines up with the shoulder–fingertip line, the wrist comes closer to the shoulder).
+pub fn tool_pitch_candidates(configured: f64) -> [f64; 8] {
+    [0.0, 0.2, 0.4, 0.6, -0.1, 0.8, 1.0, 1.2].map(|d| configured + d)
+}
+
 fn smooth_ramp(x: f64) -> f64 {
     quintic_time_scaling(x, 1.0).0
 }
@@ -805,7 +988,7 @@ fn straight_line_target(start: &Matrix4<f64>, goal: &Matrix4<f64>, t: f64, durat
     let mut twist_rate = Vector6::zeros();
     twist.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * ds));
     twist_rate.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * dds));
-    HybridTarget { pose, twist, twist_rate, push_direction: None, force: 0.0, measured_force: 0.0 }
+    HybridTarget { pose, twist, twist_rate, push_direction: None, force: 0.0, measured_force: 0.0, moment: Vector3::zeros() }
 }
 
 /// Gravity compensation and joint damping: what a failed episode holds the arms with.

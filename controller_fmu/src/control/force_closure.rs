@@ -37,11 +37,41 @@ pub struct ForceClosureParams {
     pub kp_x: f64,
     /// Derivative gain of the x position loop (1/s, eq. 3.6). Thesis: 10.
     pub kd_x: f64,
+    /// Torsional friction coefficient μ_t between fingertip and parcel (m): a contact holds a
+    /// moment about its normal of at most μ_t times its normal force (MuJoCo's torsional
+    /// friction, about the radius of the contact patch).
+    pub mu_torsion: f64,
+    /// Bandwidth ω of the loop that holds the parcel's orientation about the grasp axis through
+    /// torsional friction (rad/s; its three closed-loop poles are at −ω); 0 switches it off.
+    pub spin_bandwidth: f64,
+    /// Upper bound of the internal force that the torsional requirement or slip may demand (N);
+    /// the fingertips each push half of it.
+    pub max_internal_force: f64,
+    /// Slip of the parcel between the fingertips since lift-off beyond which it counts as
+    /// sliding (m); see [`slip_internal_force`].
+    pub slip_onset: f64,
+    /// Slip speed above which the parcel counts as sliding (m/s).
+    pub slip_speed: f64,
+    /// Time constant with which sliding raises the internal force toward `safety` times itself
+    /// (s).
+    pub slip_time: f64,
 }
 
 impl Default for ForceClosureParams {
     fn default() -> Self {
-        Self { mu: 0.8, safety: 1.5, eq34: Eq34Form::Physics, kp_x: 500.0, kd_x: 10.0 }
+        Self {
+            mu: 0.8,
+            safety: 1.5,
+            eq34: Eq34Form::Physics,
+            kp_x: 500.0,
+            kd_x: 10.0,
+            mu_torsion: 0.02,
+            spin_bandwidth: 10.0,
+            max_internal_force: 600.0,
+            slip_onset: 0.006,
+            slip_speed: 0.03,
+            slip_time: 0.02,
+        }
     }
 }
 
@@ -58,6 +88,46 @@ pub fn required_internal_force(p: &ForceClosureParams, mass: f64, acceleration: 
         Eq34Form::Physics => load / p.mu,
         Eq34Form::Thesis => p.mu * load, // eq. 3.4 as printed
     }
+}
+
+/// The moment about the grasp axis (+x) that both fingertips together exert on the parcel to
+/// hold its lift-off orientation (N·m), from its measured turn `spin` (rad), turn rate
+/// `spin_rate` (rad/s) and the integral of the turn `spin_integral` (rad·s): a PID whose three
+/// closed-loop poles sit at −ω for the parcel's inertia about the axis,
+/// `M = −I (3ω² θ + 3ω θ̇ + ω³ ∫θ)`, `I = m (s_y² + s_z²)/12` (a uniform box of `mass`, `size`).
+///
+/// Not in the thesis, whose fingertips hold the parcel's orientation only through the wrists'
+/// stiffness about the tool axis; that is soft (the model sees A7 and the tool there, about
+/// 1e-3 kg·m², some 10 N·m/rad), so a centre of mass a distance d off the axis turns the
+/// parcel and the arms with it (§4.4: "the parcel slightly rotates, causing the robot to
+/// slip"). At rest the integral term carries the gravity moment `m g d`, which is how the
+/// controller learns it without knowing d.
+pub fn spin_holding_moment(p: &ForceClosureParams, mass: f64, size: &[f64; 3], spin: f64, spin_rate: f64, spin_integral: f64) -> f64 {
+    let inertia = mass * (size[1] * size[1] + size[2] * size[2]) / 12.0;
+    let w = p.spin_bandwidth;
+    -inertia * (3.0 * w * w * spin + 3.0 * w * spin_rate + w * w * w * spin_integral)
+}
+
+/// The internal force that a moment `moment` about the grasp axis needs (N): the two contacts
+/// lie on the axis, so the only moment they exert about it is torsional friction, at most
+/// `μ_t N` each, `μ_t f_i` together (each pushes N = f_i/2). The torsional analogue of eq. 3.4,
+/// with the same safety factor: `f_i ≥ s |M| / μ_t`, bounded by `max_internal_force`.
+pub fn torsional_internal_force(p: &ForceClosureParams, moment: f64) -> f64 {
+    (p.safety * moment.abs() / p.mu_torsion).min(p.max_internal_force)
+}
+
+/// The internal force that linear slip demands (N). Eq. 3.4 squeezes for an assumed mass (the
+/// estimate only starts once the parcel is off the floor); a heavier parcel slides between the
+/// fingertips as they lift. While it slides (`slip > slip_onset` and `slip_rate > slip_speed`)
+/// the friction `μ f_i` is saturated, so the load exceeds it and `f_i` must grow past `safety`
+/// times itself: `floor` is raised toward that with time constant `slip_time`, up to
+/// `max_internal_force`, and never lowered. The internal force is at least `floor`.
+pub fn slip_internal_force(p: &ForceClosureParams, floor: f64, f_internal: f64, slip: f64, slip_rate: f64, h: f64) -> f64 {
+    if slip <= p.slip_onset || slip_rate <= p.slip_speed {
+        return floor;
+    }
+    let f = f_internal.max(floor);
+    (f + (p.safety - 1.0) * f * h / p.slip_time).min(p.max_internal_force).max(floor)
 }
 
 /// Desired external force on the parcel along +x: feedforward plus PD (eqs. 3.5–3.6), with the
@@ -113,6 +183,42 @@ mod tests {
         let [f1, f2] = split_push_forces(40.0, f_e);
         assert!(f1 > f2, "arm 1 (at −x, pushing +x) pushes harder");
         assert!((f1 - f2 - f_e).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_spin_loop_pushes_back_and_its_moment_sets_the_torsional_squeeze() {
+        let p = ForceClosureParams::default();
+        // Turned +x, turning further, or turned for a while: a moment about −x.
+        for (spin, rate, integral) in [(0.01, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.01)] {
+            assert!(spin_holding_moment(&p, 6.0, &[0.3; 3], spin, rate, integral) < 0.0);
+        }
+        // A 6 kg parcel with its CoM 0.075 m off the axis needs 4.4 N·m: at μ_t = 0.01 m and
+        // s = 1.5, f_i = 662 N at μ_t = 0.01 m: more than the bound.
+        let m = 6.0 * STANDARD_GRAVITY * 0.075;
+        let p = ForceClosureParams { mu_torsion: 0.01, ..p };
+        assert_eq!(torsional_internal_force(&p, m), p.max_internal_force);
+        let unbounded = ForceClosureParams { max_internal_force: 1e4, ..p };
+        assert!((torsional_internal_force(&unbounded, -m) - 1.5 * m / 0.01).abs() < 1e-9);
+    }
+
+    #[test]
+    fn only_a_sliding_parcel_raises_the_squeeze_and_never_past_the_bound() {
+        let p = ForceClosureParams::default();
+        let h = 1.0 / 240.0;
+        // Within the onset, or not sliding: nothing changes.
+        assert_eq!(spin_or_slip_free(&p, h), (0.0, 0.0));
+        // Sliding: the squeeze grows at (s − 1)/slip_time per second of its value.
+        let f = slip_internal_force(&p, 0.0, 150.0, 0.01, 0.1, h);
+        assert!((f - 150.0 * (1.0 + 0.5 * h / p.slip_time)).abs() < 1e-9, "{f}");
+        let mut floor = 0.0;
+        for _ in 0..1000 {
+            floor = slip_internal_force(&p, floor, 150.0, 0.01, 0.1, h);
+        }
+        assert_eq!(floor, p.max_internal_force);
+    }
+
+    fn spin_or_slip_free(p: &ForceClosureParams, h: f64) -> (f64, f64) {
+        (slip_internal_force(p, 0.0, 150.0, 0.002, 0.5, h), slip_internal_force(p, 0.0, 150.0, 0.02, 0.0, h))
     }
 
     #[test]

@@ -137,6 +137,9 @@ pub struct HybridTarget {
     pub force: f64,
     /// Measured normal force at the fingertip (N, ≥ 0).
     pub measured_force: f64,
+    /// A moment the fingertip exerts on the parcel through torsional friction, body frame
+    /// (N·m); added to the feedback wrench.
+    pub moment: Vector3<f64>,
 }
 
 /// Joint torques of one arm, split as in thesis §4.2.4.
@@ -237,7 +240,7 @@ pub fn hybrid_torques<const N: usize>(
 
     let jt = jb.transpose();
     let feedforward = jt * wrench_ff + arm.bias;
-    let feedback = jt * wrench_fb;
+    let feedback = jt * (wrench_fb + se3::stack(&target.moment, &Vector3::zeros()));
     let mut total = feedforward + feedback;
     if let Some(tau0) = posture {
         // Dynamically consistent null-space projection: (I − J_bᵀ J̄ᵀ) τ0, J̄ = M⁻¹ J_bᵀ Λ.

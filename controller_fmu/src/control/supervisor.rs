@@ -34,14 +34,17 @@ pub struct Schedule {
 impl Default for Schedule {
     fn default() -> Self {
         Self {
-            // A2 travels about 1.3 rad from upright: a quintic's peak speed is 1.875 Δq/T, so
-            // 2 s keeps it under the datasheet's 1.48 rad/s (1.5 s reached 1.63 rad/s).
-            pregrasp_duration: 2.0,
+            // A quintic's peak speed is 1.875 Δq/T. With the bases at ±0.78 m A4 travels about
+            // 1.7 rad from upright: 2 s reached 1.60 rad/s against the datasheet's 1.31, 2.6 s
+            // keeps it under.
+            pregrasp_duration: 2.6,
             approach_duration: 0.8,
             squeeze_duration: 1.0,
             release_duration: 0.4,
             retreat_duration: 0.6,
-            clearance: 0.06,
+            // At 0.06 m the joint-space move from upright swept both fingertips over the parcel's
+            // top edge with the bases at ±0.78 m (A6 and A7 then spun at 4.7 rad/s).
+            clearance: 0.10,
             contact_gap: 0.003,
         }
     }
@@ -192,7 +195,7 @@ mod tests {
         let tl = Timeline::new(&Schedule::default(), 2.0);
         assert_eq!(tl.phase_at(0.0), (Phase::PreGrasp, 0.0));
         let carry = tl.start(Phase::Carry);
-        assert!((carry - 3.8).abs() < 1e-12);
+        assert!((carry - 4.4).abs() < 1e-12);
         let (p, since) = tl.phase_at(carry + 0.5);
         assert_eq!(p, Phase::Carry);
         assert!((since - 0.5).abs() < 1e-12);

@@ -44,7 +44,7 @@ pub struct SavedState {
 }
 
 const FORMAT: &str = "parcel_lift_controller.fmustate";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 fn bits<const N: usize>(a: [f64; N]) -> [u64; N] {
     a.map(f64::to_bits)
@@ -86,6 +86,7 @@ struct OutputsBits {
     fingertip_position: [[u64; 3]; 2],
     pose_error: [[u64; 6]; 2],
     slip: u64,
+    parcel_spin: u64,
     sigma_min: [u64; 2],
 }
 
@@ -138,6 +139,7 @@ impl SavedState {
                 fingertip_position: bits2(o.fingertip_position),
                 pose_error: bits2(o.pose_error),
                 slip: o.slip.to_bits(),
+                parcel_spin: o.parcel_spin.to_bits(),
                 sigma_min: bits(o.sigma_min),
             },
             controller: self.controller,
@@ -186,6 +188,7 @@ impl SavedState {
             fingertip_position: float2(o.fingertip_position),
             pose_error: float2(o.pose_error),
             slip: f64::from_bits(o.slip),
+            parcel_spin: f64::from_bits(o.parcel_spin),
             sigma_min: float(o.sigma_min),
         };
         Ok(Self { mode: s.mode, time: f64::from_bits(s.time), data: PortData { params: s.params, inputs, outputs }, controller: s.controller })
@@ -206,5 +209,7 @@ fn snapshot_is_finite(c: &ControllerSnapshot) -> bool {
             .chain(&a.last_tip_velocity)
             .all(|x| x.is_finite())
     });
-    arms && c.mass_estimate_arm.iter().chain(&c.lift_slip_ref).all(|x| x.is_finite())
+    let g = &c.grip;
+    let grip = g.reference.iter().chain([&g.last_spin, &g.integral, &g.moment_demand, &g.moment, &g.last_slip, &g.slip_force]);
+    arms && c.mass_estimate_arm.iter().chain(&c.lift_slip_ref).chain(grip).all(|x| x.is_finite())
 }
