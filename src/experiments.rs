@@ -13,11 +13,13 @@ use anyhow::{Context, Result, bail};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{Controller, Phase};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use plotters::style::RGBColor;
 use mujoco_plant::MujocoPlant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::master::{Episode, NativeBackend, Scenario, run_episode, torque_limits, velocity_limits};
+use crate::plot::{PALETTE, Panel, Series, write_png};
 
 /// One parcel of a robustness table, as printed in the thesis.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -136,6 +138,10 @@ pub struct CellResult {
     pub position_mse_m2: f64,
     pub mass_estimate_kg: f64,
     pub max_slip_m: f64,
+    /// Largest turn of the parcel about the grasp axis (rad).
+    pub max_parcel_spin_rad: f64,
+    /// Largest squeeze commanded (N).
+    pub max_internal_force_n: f64,
 }
 
 /// The scenario of a robustness cell.
@@ -158,8 +164,8 @@ pub fn run_scenario(sc: &Scenario) -> Result<Episode, String> {
     run_episode(&mut plant, &mut NativeBackend(controller), sc).map_err(|e| format!("{e:#}"))
 }
 
-fn run_cell(index: usize, c: &Cell, v: &Variant) -> CellResult {
-    let base = CellResult {
+fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {
+    CellResult {
         index,
         variant: *v,
         cell: *c,
@@ -169,21 +175,30 @@ fn run_cell(index: usize, c: &Cell, v: &Variant) -> CellResult {
         position_mse_m2: f64::NAN,
         mass_estimate_kg: f64::NAN,
         max_slip_m: f64::NAN,
-    };
+        max_parcel_spin_rad: f64::NAN,
+        max_internal_force_n: f64::NAN,
+    }
+}
+
+fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
+    let s = &e.summary;
+    CellResult {
+        success: s.success,
+        failure: s.failure.clone(),
+        final_position_error_m: s.final_position_error_m,
+        position_mse_m2: s.position_mse_m2,
+        mass_estimate_kg: s.mass_estimate_kg,
+        max_slip_m: s.max_slip_m,
+        max_parcel_spin_rad: s.max_parcel_spin_rad,
+        max_internal_force_n: s.max_internal_force_n,
+        ..empty_result(index, c, v)
+    }
+}
+
+fn run_cell(index: usize, c: &Cell, v: &Variant) -> CellResult {
     match run_scenario(&cell_scenario(c, v)) {
-        Ok(e) => {
-            let s = e.summary;
-            CellResult {
-                success: s.success,
-                failure: s.failure,
-                final_position_error_m: s.final_position_error_m,
-                position_mse_m2: s.position_mse_m2,
-                mass_estimate_kg: s.mass_estimate_kg,
-                max_slip_m: s.max_slip_m,
-                ..base
-            }
-        }
-        Err(why) => CellResult { failure: Some(format!("unreachable: {why}")), ..base },
+        Ok(e) => cell_result(index, c, v, &e),
+        Err(why) => CellResult { failure: Some(format!("unreachable: {why}")), ..empty_result(index, c, v) },
     }
 }
 
@@ -246,12 +261,12 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
 
 fn write_grid_reports(dir: &Path, results: &[CellResult]) -> Result<()> {
     let mut csv = String::from(
-        "variant,index,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,thesis_success,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m\n",
+        "variant,index,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,thesis_success,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m,max_parcel_spin_rad,max_internal_force_n\n",
     );
     for r in results {
         let c = &r.cell;
         csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.variant.name().replace(',', ";"),
             r.index,
             c.mass,
@@ -267,13 +282,68 @@ fn write_grid_reports(dir: &Path, results: &[CellResult]) -> Result<()> {
             r.final_position_error_m,
             r.position_mse_m2,
             r.mass_estimate_kg,
-            r.max_slip_m
+            r.max_slip_m,
+            r.max_parcel_spin_rad,
+            r.max_internal_force_n
         );
     }
     fs::write(dir.join("results.csv"), csv)?;
     fs::write(dir.join("results.json"), serde_json::to_string_pretty(results)? + "\n")?;
     fs::write(dir.join("table.md"), grid_markdown(results))?;
-    Ok(())
+    write_png(&dir.join("cells.png"), &grid_panels(results))
+}
+
+/// The grid as a picture: success per cell (the thesis's dashed) and the final placement error
+/// per cell against the tolerance (failed cells left out).
+fn grid_panels(results: &[CellResult]) -> Vec<Panel<'static>> {
+    let mut variants: Vec<Variant> = results.iter().map(|r| r.variant).collect();
+    variants.sort();
+    variants.dedup();
+    let cells: BTreeMap<usize, Cell> = results.iter().map(|r| (r.index, r.cell)).collect();
+    let x = |i: usize| (i + 1) as f64;
+    let label = |v: &Variant| -> &'static str {
+        match (v.eq34, v.adaptive) {
+            (Eq34Form::Physics, true) => "eq. 3.4 physics",
+            (Eq34Form::Thesis, true) => "eq. 3.4 as printed",
+            (Eq34Form::Physics, false) => "physics, non-adaptive",
+            (Eq34Form::Thesis, false) => "as printed, non-adaptive",
+        }
+    };
+    let mut success = vec![Series {
+        label: "thesis",
+        points: cells.iter().map(|(&i, c)| (x(i), if c.thesis_success { 1.0 } else { 0.0 })).collect(),
+        color: RGBColor(0, 0, 0),
+        dashed: true,
+    }];
+    let mut error = Vec::new();
+    for (k, v) in variants.iter().enumerate() {
+        let mine: Vec<&CellResult> = results.iter().filter(|r| r.variant == *v).collect();
+        // Offset each variant a little so that equal values stay visible.
+        let dy = 0.03 * (k + 1) as f64;
+        success.push(Series {
+            label: label(v),
+            points: mine.iter().map(|r| (x(r.index), if r.success { 1.0 - dy } else { dy })).collect(),
+            color: PALETTE[k % PALETTE.len()],
+            dashed: false,
+        });
+        error.push(Series {
+            label: label(v),
+            points: mine.iter().filter(|r| r.success).map(|r| (x(r.index), 1e3 * r.final_position_error_m)).collect(),
+            color: PALETTE[k % PALETTE.len()],
+            dashed: false,
+        });
+    }
+    let tolerance = 1e3 * Scenario::default().controller.failure.place_tolerance;
+    error.push(Series {
+        label: "tolerance",
+        points: vec![(1.0, tolerance), (cells.len().max(2) as f64, tolerance)],
+        color: RGBColor(0, 0, 0),
+        dashed: true,
+    });
+    vec![
+        Panel { title: "success per cell (1 = placed, 0 = failed)", x_label: "cell (row of the table)", y_label: "success", series: success },
+        Panel { title: "final placement error of the successful cells", x_label: "cell (row of the table)", y_label: "error (mm)", series: error },
+    ]
 }
 
 /// The grid as a Markdown table, one column per variant, with the success counts.
@@ -420,6 +490,25 @@ pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
         }
     }
     fs::write(dir.join("results.csv"), csv)?;
+    let titles = ["max |joint velocity|, 3 kg, 2 s (table 4.7)", "max |joint velocity|, 3 kg, 3 s (table 4.8)", "max |joint velocity|, 3 kg, 4 s (table 4.9)", "max |joint torque| during the carry, 7 kg, 4 s (table 4.10)"];
+    let panels: Vec<Panel> = results
+        .iter()
+        .zip(titles)
+        .map(|(r, title)| {
+            let joints = |v: &[f64; 7]| -> Vec<(f64, f64)> { (0..7).filter(|&j| v[j].is_finite()).map(|j| ((j + 1) as f64, v[j])).collect() };
+            Panel {
+                title,
+                x_label: "joint (A1…A7)",
+                y_label: if r.quantity == "torque" { "torque (N·m)" } else { "velocity (rad/s)" },
+                series: vec![
+                    Series { label: "here", points: joints(&r.max), color: PALETTE[0], dashed: false },
+                    Series { label: "thesis", points: joints(&r.thesis), color: PALETTE[1], dashed: false },
+                    Series { label: "datasheet limit", points: joints(&r.limit), color: RGBColor(0, 0, 0), dashed: true },
+                ],
+            }
+        })
+        .collect();
+    write_png(&dir.join("maxima.png"), &panels)?;
     Ok(results)
 }
 
@@ -438,11 +527,11 @@ pub struct MassLimit {
 pub const MASS_CAP_KG: f64 = 20.0;
 
 /// Table 4.3 extended upward: for each size, 8 kg, 9 kg, … until the first failure, into
-/// `out/table-4.3-extended/`. Returns the Markdown table.
+/// `out/table-4.3-extended/`. Returns the Markdown table and the limits.
 ///
 /// # Errors
 /// If the output cannot be written.
-pub fn run_mass_limit(out: &Path) -> Result<String> {
+pub fn run_mass_limit(out: &Path) -> Result<(String, Vec<MassLimit>)> {
     let dir = out.join("table-4.3-extended");
     fs::create_dir_all(&dir)?;
     let v = Variant { eq34: Eq34Form::Physics, adaptive: true };
@@ -472,5 +561,111 @@ pub fn run_mass_limit(out: &Path) -> Result<String> {
     }
     fs::write(dir.join("results.csv"), csv)?;
     fs::write(dir.join("table.md"), &md)?;
-    Ok(md)
+    let sizes = |f: &dyn Fn(&MassLimit) -> f64| -> Vec<(f64, f64)> { limits.iter().map(|l| (l.size_m, f(l))).filter(|p| p.1.is_finite()).collect() };
+    let panel = Panel {
+        title: "heaviest parcel placed, table 4.3 extended upward in 1 kg steps",
+        x_label: "parcel size (m)",
+        y_label: "mass (kg)",
+        series: vec![
+            Series { label: "heaviest success here", points: sizes(&|l| l.heaviest_success_kg), color: PALETTE[0], dashed: false },
+            Series { label: "first failure here", points: sizes(&|l| l.first_failure_kg.unwrap_or(f64::NAN)), color: PALETTE[1], dashed: false },
+            // Table 4.3: the 0.2 m parcel fails at 8 kg; 0.3 and 0.4 m succeed at 8 kg, the most tried.
+            Series { label: "thesis, heaviest success", points: vec![(0.2, 7.0), (0.3, 8.0), (0.4, 8.0)], color: RGBColor(0, 0, 0), dashed: true },
+        ],
+    };
+    write_png(&dir.join("mass_limit.png"), &[panel])?;
+    Ok((md, limits))
+}
+
+/// One counterfactual episode for the analysis: a cell with one change from the defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ablation {
+    /// Which finding it supports (a table name).
+    pub table: String,
+    /// The change from the defaults, in words (`default` for none).
+    pub change: String,
+    pub cell: Cell,
+    pub result: CellResult,
+}
+
+/// The changes behind each finding, one at a time: the torsional spin loop and the torsional
+/// friction for a centre of mass off the grasp axis (table 4.4), the slip loop for a heavy
+/// parcel (table 4.3 extended), the base spacing for a start off the centre plane (table 4.5).
+type Change = (&'static str, &'static str, Cell, fn(&mut Scenario));
+
+/// The cells and changes of [`run_ablations`].
+pub const ABLATIONS: [Change; 9] = [
+    ("table-4.4", "default", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |_| {}),
+    ("table-4.4", "spin loop off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.spin_bandwidth = 0.0),
+    ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.scene.torsional_friction = 0.01),
+    (
+        "table-4.4",
+        "spin loop off, torsional friction 0.01 m",
+        cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
+        |sc| {
+            sc.controller.force_closure.spin_bandwidth = 0.0;
+            sc.scene.torsional_friction = 0.01;
+        },
+    ),
+    ("table-4.3-extended", "default", cell(11.0, 0.2, C0, 0.0, 2.0, false), |_| {}),
+    ("table-4.3-extended", "slip loop off", cell(11.0, 0.2, C0, 0.0, 2.0, false), |sc| sc.controller.force_closure.slip_onset = f64::MAX),
+    ("table-4.5", "default", cell(5.0, 0.2, C0, 0.2, 2.0, true), |_| {}),
+    ("table-4.5", "bases at ±0.9 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.9),
+    ("table-4.5", "bases at ±0.82 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.82),
+];
+
+/// Run [`ABLATIONS`] into `out/ablations/`.
+///
+/// # Errors
+/// If the output cannot be written.
+pub fn run_ablations(out: &Path) -> Result<Vec<Ablation>> {
+    let dir = out.join("ablations");
+    fs::create_dir_all(&dir)?;
+    let v = Variant { eq34: Eq34Form::Physics, adaptive: true };
+    let results: Vec<Ablation> = ABLATIONS
+        .par_iter()
+        .enumerate()
+        .map(|(i, &(table, change, c, apply))| {
+            let mut sc = cell_scenario(&c, &v);
+            apply(&mut sc);
+            let sc = sc.consistent();
+            let result = match run_scenario(&sc) {
+                Ok(e) => cell_result(i, &c, &v, &e),
+                Err(why) => CellResult { failure: Some(format!("unreachable: {why}")), ..empty_result(i, &c, &v) },
+            };
+            Ablation { table: table.into(), change: change.into(), cell: c, result }
+        })
+        .collect();
+    fs::write(dir.join("results.json"), serde_json::to_string_pretty(&results)? + "\n")?;
+    let mut csv = String::from("table,change,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,success,failure,final_error_m,max_parcel_spin_rad,max_internal_force_n\n");
+    let mut md = String::from("| table | cell | change | result | final error (mm) | max spin (°) | max squeeze f_i (N) |\n|---|---|---|---|---|---|---|\n");
+    for a in &results {
+        let (c, r) = (&a.cell, &a.result);
+        csv += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            a.table, a.change, c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, c.duration, r.success,
+            r.failure.as_deref().unwrap_or("").replace(',', ";"), r.final_position_error_m, r.max_parcel_spin_rad, r.max_internal_force_n
+        );
+        md += &format!(
+            "| {} | {} kg, {} m, CoM ({}, {}, {}), x = {} | {} | {} | {:.1} | {:.1} | {:.0} |\n",
+            a.table, c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, a.change,
+            if r.success { "✓".to_string() } else { format!("✗ {}", short_reason(r.failure.as_deref())) },
+            1e3 * r.final_position_error_m, r.max_parcel_spin_rad.to_degrees(), r.max_internal_force_n
+        );
+    }
+    fs::write(dir.join("results.csv"), csv)?;
+    fs::write(dir.join("table.md"), md)?;
+    let panel = Panel {
+        title: "largest parcel turn about the grasp axis, per counterfactual (row of the table)",
+        x_label: "row",
+        y_label: "turn (°)",
+        series: vec![Series {
+            label: "max spin",
+            points: results.iter().enumerate().filter(|(_, a)| a.result.max_parcel_spin_rad.is_finite()).map(|(i, a)| ((i + 1) as f64, a.result.max_parcel_spin_rad.to_degrees())).collect(),
+            color: PALETTE[0],
+            dashed: false,
+        }],
+    };
+    write_png(&dir.join("spin.png"), &[panel])?;
+    Ok(results)
 }

@@ -84,6 +84,8 @@ enum ExperimentName {
     /// Table 4.2 and figs. 4.10–4.11: adaptive against non-adaptive.
     #[value(name = "table-4.2")]
     Table42,
+    /// Counterfactual runs behind the analysis: one change from the defaults at a time.
+    Ablations,
     /// All figures.
     Figures,
     /// Every table and figure.
@@ -107,6 +109,7 @@ impl ExperimentName {
             ExperimentName::Table41 => "table-4.1",
             ExperimentName::Fig49 => "fig-4.9",
             ExperimentName::Table42 => "table-4.2",
+            ExperimentName::Ablations => "ablations",
             ExperimentName::Tables | ExperimentName::Figures | ExperimentName::All => "",
         }
     }

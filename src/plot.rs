@@ -57,8 +57,12 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, plotters::coord::Shift>, panel: 
     for &(x, y) in all.filter(|(x, y)| x.is_finite() && y.is_finite()) {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
-    if !(x0 < x1) {
+    if !(x0 <= x1) {
         return Err(anyhow!("panel '{}' has no points to plot", panel.title));
+    }
+    if x0 == x1 {
+        // One abscissa (a grid of one cell): a unit-wide axis around it.
+        (x0, x1) = (x0 - 0.5, x1 + 0.5);
     }
     let pad = ((y1 - y0) * 0.08).max(1e-6);
     let mut chart = ChartBuilder::on(area)

@@ -7,10 +7,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow};
 
 use crate::experiments::{self as ex, GridOptions, Variant};
-use crate::figures::{FIGURES, run_figure};
+use crate::figures::{FIGURES, FigureNumbers, run_figure};
+use crate::master::Scenario;
 
-/// Every experiment, in report order.
-pub const EXPERIMENTS: [&str; 13] = [
+/// Every experiment, in report order; the last, `ablations`, also writes the analysis.
+pub const EXPERIMENTS: [&str; 14] = [
     "table-4.3",
     "table-4.3-extended",
     "table-4.4",
@@ -24,6 +25,7 @@ pub const EXPERIMENTS: [&str; 13] = [
     "table-4.1",
     "fig-4.9",
     "table-4.2",
+    "ablations",
 ];
 
 /// One experiment's part of the report.
@@ -43,16 +45,31 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
     let opts = GridOptions { out, jobs, resume };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build()?;
     let mut sections = Vec::new();
+    let mut findings = Findings::default();
     for &name in names {
+        let mut grid = |cells: &[ex::Cell]| -> Result<String> {
+            let results = ex::run_grid(name, cells, &Variant::GRID, &opts)?;
+            let md = ex::grid_markdown(&results);
+            findings.grids.push((name.to_string(), results));
+            Ok(md)
+        };
         let body = match name {
-            "table-4.3" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_3, &Variant::GRID, &opts)?),
-            "table-4.4" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_4, &Variant::GRID, &opts)?),
-            "table-4.5" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_5, &Variant::GRID, &opts)?),
-            "table-4.6" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_6, &Variant::GRID, &opts)?),
-            "table-4.3-extended" => pool.install(|| ex::run_mass_limit(out))?,
+            "table-4.3" => grid(&ex::TABLE_4_3)?,
+            "table-4.4" => grid(&ex::TABLE_4_4)?,
+            "table-4.5" => grid(&ex::TABLE_4_5)?,
+            "table-4.6" => grid(&ex::TABLE_4_6)?,
+            "table-4.3-extended" => {
+                let (md, limits) = pool.install(|| ex::run_mass_limit(out))?;
+                findings.mass_limits = limits;
+                md
+            }
             "joint-limits" => {
                 ex::run_joint_limits(out)?;
                 fs::read_to_string(out.join("joint-limits/table.md"))?
+            }
+            "ablations" => {
+                findings.ablations = pool.install(|| ex::run_ablations(out))?;
+                fs::read_to_string(out.join("ablations/table.md"))?
             }
             f if FIGURES.contains(&f) => {
                 let n = pool.install(|| run_figure(f, out))?;
@@ -60,6 +77,7 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
                 for (k, v, t) in &n.values {
                     md += &format!("| {k} | {v:.6} | {} |\n", t.map_or("–".to_string(), |t| t.to_string()));
                 }
+                findings.figures.push(n);
                 md
             }
             other => return Err(anyhow!("unknown experiment '{other}' (one of {})", EXPERIMENTS.join(", "))),
@@ -70,7 +88,155 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
         images.sort();
         sections.push(Section { name: name.to_string(), body, images });
     }
+    if !findings.ablations.is_empty() {
+        sections.push(Section { name: "analysis: where we beat the thesis".into(), body: analysis_markdown(&findings), images: Vec::new() });
+    }
     Ok(sections)
+}
+
+/// What the analysis is written from: the results of this run.
+#[derive(Default)]
+struct Findings {
+    grids: Vec<(String, Vec<ex::CellResult>)>,
+    mass_limits: Vec<ex::MassLimit>,
+    figures: Vec<FigureNumbers>,
+    ablations: Vec<ex::Ablation>,
+}
+
+fn count(results: &[ex::CellResult], v: &Variant) -> (usize, usize) {
+    let mine: Vec<&ex::CellResult> = results.iter().filter(|r| r.variant == *v).collect();
+    (mine.iter().filter(|r| r.success).count(), mine.len())
+}
+
+fn describe(c: &ex::Cell) -> String {
+    format!("{} kg, {} m, CoM ({}, {}, {}) m, x = {} m, {} s", c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, c.duration)
+}
+
+fn outcome(r: &ex::CellResult) -> String {
+    if r.success {
+        format!("✓ ({:.1} mm, spin {:.1}°, squeeze up to {:.0} N)", 1e3 * r.final_position_error_m, r.max_parcel_spin_rad.to_degrees(), r.max_internal_force_n)
+    } else {
+        format!("✗ {}", r.failure.as_deref().unwrap_or("?"))
+    }
+}
+
+/// The analysis section: counts against the thesis, the cells that changed, the mechanisms
+/// (from the counterfactual runs) and their numbers, all from this run's results.
+fn analysis_markdown(f: &Findings) -> String {
+    let physics = Variant::GRID[0];
+    let printed = Variant::GRID[1];
+    let mut md = String::from(
+        "Every number below is from this run. \"Default\" is the controller as shipped: eq. 3.4 in its physics form, \
+         adaptive, A3 locked (the thesis's 6-DoF arm), 2 s trajectory unless the table says otherwise.\n\n\
+         | table | thesis | default (eq. 3.4 physics) | eq. 3.4 as printed |\n|---|---|---|---|\n",
+    );
+    for (name, results) in &f.grids {
+        let thesis = results.iter().filter(|r| r.variant == physics).filter(|r| r.cell.thesis_success).count();
+        let (ok, n) = count(results, &physics);
+        let (ok_t, _) = count(results, &printed);
+        md += &format!("| {name} | {thesis}/{n} | {ok}/{n} | {ok_t}/{n} |\n");
+    }
+    md += "\n**Cells the thesis failed, with the default controller here:**\n\n";
+    for (name, results) in &f.grids {
+        for r in results.iter().filter(|r| r.variant == physics && !r.cell.thesis_success) {
+            md += &format!("- {name}: {} — {}\n", describe(&r.cell), outcome(r));
+        }
+    }
+    let failing: Vec<String> = f
+        .grids
+        .iter()
+        .flat_map(|(name, results)| results.iter().filter(|r| r.variant == physics && !r.success).map(move |r| format!("- {name}: {} — {}\n", describe(&r.cell), outcome(r))))
+        .collect();
+    if failing.is_empty() {
+        md += "\nEvery cell of tables 4.3–4.6 succeeds with the default controller.\n";
+    } else {
+        md += "\n**Cells that still fail with the default controller:**\n\n";
+        md += &failing.concat();
+    }
+    md += "\n**Why the thesis's cells failed, and what changed** (the counterfactual runs of the `ablations` table: one change at a time):\n\n";
+    let by = |table: &str, change: &str| f.ablations.iter().find(|a| a.table == table && a.change == change);
+    if let (Some(d), Some(off), Some(mu), Some(both)) = (
+        by("table-4.4", "default"),
+        by("table-4.4", "spin loop off"),
+        by("table-4.4", "torsional friction 0.01 m"),
+        by("table-4.4", "spin loop off, torsional friction 0.01 m"),
+    ) {
+        let c = &d.cell;
+        let defaults = controller_fmu::control::Params::default().force_closure;
+        let moment = c.mass * controller_fmu::control::force_closure::STANDARD_GRAVITY * c.com[1].hypot(c.com[2]);
+        md += &format!(
+            "- *Centre of mass off the grasp axis (table 4.4).* The two fingertips touch the parcel on the grasp axis, so the only moment \
+             they can exert about it is torsional friction, at most μ_t·N per contact. A {} kg parcel with its CoM {} m off the axis \
+             needs m g d = {moment:.2} N·m; at μ_t = 0.01 m that takes a squeeze f_i ≥ m g d / μ_t = {:.0} N, against the {:.0} N of eq. 3.4 \
+             for the 8 kg squeeze mass. Without the spin loop and at μ_t = 0.01 m the parcel turns between the fingertips until its \
+             centre of mass hangs under the axis (it is then placed on another face, or lands on an edge and tips): {}. \
+             New here: a spin loop holds the parcel's orientation about the grasp axis through torsional friction \
+             (a PID on the measured turn, poles at −{} rad/s), and the squeeze follows the moment it asks for \
+             (f_i ≥ s·|M|/μ_t, the torsional analogue of eq. 3.4, at most {:.0} N). That alone at μ_t = 0.01 m: {}; \
+             the torsional friction alone raised to μ_t = {} m (the scene's new default, a soft fingertip pad): {}; both (default): {}.\n",
+            c.mass,
+            c.com[1].hypot(c.com[2]),
+            moment / 0.01,
+            controller_fmu::control::force_closure::required_internal_force(&defaults, 8.0, [0.0; 3]),
+            outcome(&both.result),
+            defaults.spin_bandwidth,
+            defaults.max_internal_force,
+            outcome(&mu.result),
+            defaults.mu_torsion,
+            outcome(&off.result),
+            outcome(&d.result),
+        );
+    }
+    let fc = controller_fmu::control::Params::default();
+    if let (Some(d), Some(off)) = (by("table-4.3-extended", "default"), by("table-4.3-extended", "slip loop off")) {
+        md += &format!(
+            "- *Heavier than the squeeze mass (table 4.3 extended).* Eq. 3.4 squeezes for an assumed mass ({} kg; the estimate only \
+             starts once the parcel is off the floor), so a heavier parcel slides between the fingertips as they lift. New here: while \
+             the parcel slides (slip > {} mm growing faster than {} m/s) the squeeze grows toward the safety factor times itself with \
+             a time constant of {} s. {}: without it {}, with it {}.\n",
+            fc.squeeze_mass_kg,
+            1e3 * fc.force_closure.slip_onset,
+            fc.force_closure.slip_speed,
+            fc.force_closure.slip_time,
+            describe(&d.cell),
+            outcome(&off.result),
+            outcome(&d.result),
+        );
+    }
+    if !f.mass_limits.is_empty() {
+        let limits: Vec<String> = f
+            .mass_limits
+            .iter()
+            .map(|l| format!("{} m: {}", l.size_m, l.first_failure_kg.map_or("none up to the cap".to_string(), |m| format!("{m} kg ({})", l.failure.as_deref().unwrap_or("?")))))
+            .collect();
+        md += &format!("  First failing mass per size, 2 s trajectory: {} (the thesis: 8 kg for 0.2 m, none up to 8 kg for 0.3 and 0.4 m).\n", limits.join("; "));
+    }
+    if let (Some(d), Some(far), Some(mid)) = (by("table-4.5", "default"), by("table-4.5", "bases at ±0.9 m"), by("table-4.5", "bases at ±0.82 m")) {
+        md += &format!(
+            "- *Start off the centre plane (table 4.5).* With the bases at ±0.9 m a parcel at x = 0.2 m is out of arm 1's reach, whatever \
+             the chain mode or IK seed (the iiwa reaches 0.42 + 0.40 m from A2 to A6, plus 0.186 m to the fingertip centre): {}. \
+             At ±0.82 m it is reached, but only stretched to a singularity: {}. The default is now ±{} m, and the controller picks \
+             each arm's tool pitch for reach (the configured pitch, else the first of steeper and flatter ones with which every \
+             checked pose is solved at least {} rad inside the joint limits and with the task Jacobian's smallest singular value \
+             ≥ {}): {}.\n",
+            outcome(&far.result),
+            outcome(&mid.result),
+            Scenario::default().scene.base_half_spacing,
+            controller_fmu::control::controller::JOINT_LIMIT_MARGIN,
+            controller_fmu::control::controller::MIN_SIGMA,
+            outcome(&d.result),
+        );
+    }
+    let value = |fig: &str, key: &str| f.figures.iter().find(|n| n.name == fig).and_then(|n| n.values.iter().find(|(k, _, _)| k == key)).map(|v| v.1);
+    if let (Some(a), Some(n)) = (value("table-4.2", "adaptive_carry_mse_m2"), value("table-4.2", "non_adaptive_carry_mse_m2")) {
+        md += &format!(
+            "- *Table 4.2.* Carry MSE adaptive {a:.6} m² (thesis 0.00046 m²), non-adaptive {n:.6} m² (thesis 0.00305 m²): adaptive is \
+             {} the thesis's and {} non-adaptive.\n",
+            if a < 0.00046 { "below" } else { "NOT below" },
+            if n > a { "below" } else { "NOT below" },
+        );
+    }
+    md
 }
 
 /// Write the report to `path`, copying the pictures into `figures/` beside it.
