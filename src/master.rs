@@ -208,7 +208,7 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
         mass_true_kg: scenario.scene.parcel_mass,
         mass_estimate_kg: mass_estimate,
         max_slip_m: samples.iter().map(|s| s.outputs.slip).fold(0.0, f64::max),
-        max_parcel_spin_rad: samples.iter().map(|s| s.outputs.parcel_spin.abs()).fold(0.0, f64::max),
+        max_parcel_spin_rad: max_parcel_spin(&carry),
         max_internal_force_n: samples.iter().map(|s| s.outputs.force_internal).fold(0.0, f64::max),
         max_force_tracking_error_rel: force_error,
         max_joint_velocity_rad_s: max_v,
@@ -219,6 +219,14 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
         wall_time_s,
         real_time_factor: if wall_time_s > 0.0 { sim_time / wall_time_s } else { f64::INFINITY },
     }
+}
+
+/// Largest turn of the parcel about the grasp axis during the carry, from its measured
+/// orientation (the same measure as the controller's spin loop).
+fn max_parcel_spin(carry: &[&Sample]) -> f64 {
+    let Some(first) = carry.first() else { return 0.0 };
+    let reference = first.inputs.parcel_quat;
+    carry.iter().map(|s| controller_fmu::control::controller::spin_about_x(&reference, &s.inputs.parcel_quat).abs()).fold(0.0, f64::max)
 }
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {

@@ -282,7 +282,6 @@ pub static PORTS: &[Port] = &[
     real!(output "arm2.fingertip_position", XYZ, Some("m"), "Arm 2's fingertip centre from the model's kinematics, world frame", |d, k| d.outputs.fingertip_position[1][k]),
     real!(output "arm1.pose_error", TWIST, None, "Arm 1's pose error X_e in twist order [ω; v] (rad, m)", |d, k| d.outputs.pose_error[0][k]),
     real!(output "arm2.pose_error", TWIST, None, "Arm 2's pose error X_e in twist order [ω; v] (rad, m)", |d, k| d.outputs.pose_error[1][k]),
-    real!(output "parcel_spin", SCALAR, Some("rad"), "Turn of the parcel about the grasp axis (x) since lift-off", |d, _| d.outputs.parcel_spin),
     real!(output "slip", SCALAR, Some("m"), "Slip of the parcel relative to the fingertips since lift-off", |d, _| d.outputs.slip),
     real!(output "arm1.sigma_min", SCALAR, None, "Smallest singular value of arm 1's task Jacobian", |d, _| d.outputs.sigma_min[0]),
     real!(output "arm2.sigma_min", SCALAR, None, "Smallest singular value of arm 2's task Jacobian", |d, _| d.outputs.sigma_min[1]),

@@ -84,8 +84,6 @@ fn every_output_variable_reads_its_field() {
     expected.push(("force_external".into(), o.force_external));
     o.slip = next();
     expected.push(("slip".into(), o.slip));
-    o.parcel_spin = next();
-    expected.push(("parcel_spin".into(), o.parcel_spin));
 
     let d = PortData { outputs: o, ..PortData::default() };
     let outputs: Vec<_> = variables().iter().filter(|v| v.causality() == Causality::Output).collect();

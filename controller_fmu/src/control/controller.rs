@@ -92,8 +92,6 @@ pub struct Outputs {
     pub pose_error: [[f64; 6]; 2],
     /// Slip of the parcel relative to the fingertips since lift-off (m).
     pub slip: f64,
-    /// Turn of the parcel about the grasp axis (world x) since lift-off (rad).
-    pub parcel_spin: f64,
     /// Smallest singular value of each arm's task Jacobian.
     pub sigma_min: [f64; 2],
 }
@@ -567,7 +565,6 @@ impl Controller {
                 slip_force,
                 ..self.grip
             };
-            out.parcel_spin = spin;
         }
         // The squeeze carries the weight (eq. 3.4), the moment (its torsional analogue) and what
         // slip asked for, the last two until the parcel is set down and released.
@@ -949,7 +946,7 @@ const ELBOW_UP_SEEDS: [[f64; 7]; 6] = [
 /// The turn about the world x axis (the grasp axis) that takes orientation `reference` to
 /// `now` (unit quaternions `[w, x, y, z]`): the twist angle of `now · reference⁻¹` about x, in
 /// (−π, π].
-fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
+pub fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
     let [w1, x1, y1, z1] = *now;
     let [w0, x0, y0, z0] = *reference;
     // now ⊗ conj(reference): the scalar part and the x part of the product.

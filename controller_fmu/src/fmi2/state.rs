@@ -86,7 +86,6 @@ struct OutputsBits {
     fingertip_position: [[u64; 3]; 2],
     pose_error: [[u64; 6]; 2],
     slip: u64,
-    parcel_spin: u64,
     sigma_min: [u64; 2],
 }
 
@@ -139,7 +138,6 @@ impl SavedState {
                 fingertip_position: bits2(o.fingertip_position),
                 pose_error: bits2(o.pose_error),
                 slip: o.slip.to_bits(),
-                parcel_spin: o.parcel_spin.to_bits(),
                 sigma_min: bits(o.sigma_min),
             },
             controller: self.controller,
@@ -188,7 +186,6 @@ impl SavedState {
             fingertip_position: float2(o.fingertip_position),
             pose_error: float2(o.pose_error),
             slip: f64::from_bits(o.slip),
-            parcel_spin: f64::from_bits(o.parcel_spin),
             sigma_min: float(o.sigma_min),
         };
         Ok(Self { mode: s.mode, time: f64::from_bits(s.time), data: PortData { params: s.params, inputs, outputs }, controller: s.controller })
