@@ -169,7 +169,7 @@ fn analysis_markdown(f: &Findings) -> String {
              they can exert about it is torsional friction, at most μ_t·N per contact. A {} kg parcel with its CoM {} m off the axis \
              needs m g d = {moment:.2} N·m; at μ_t = 0.01 m that takes a squeeze f_i ≥ m g d / μ_t = {:.0} N, against the {:.0} N of eq. 3.4 \
              for the 8 kg squeeze mass. Without the spin loop and at μ_t = 0.01 m the parcel turns between the fingertips until its \
-             centre of mass hangs under the axis (it is then placed on another face, or lands on an edge and tips): {}. \
+             centre of mass hangs under the axis (it is then placed on another face, or lands on an edge and tips): {}{}. \
              New here: a spin loop holds the parcel's orientation about the grasp axis through torsional friction \
              (a PID on the measured turn, poles at −{} rad/s), and the squeeze follows the moment it asks for \
              (f_i ≥ s·|M|/μ_t, the torsional analogue of eq. 3.4, at most {:.0} N). That alone at μ_t = 0.01 m: {}; \
@@ -179,6 +179,11 @@ fn analysis_markdown(f: &Findings) -> String {
             moment / 0.01,
             controller_fmu::control::force_closure::required_internal_force(&defaults, 8.0, [0.0; 3]),
             outcome(&both.result),
+            if both.result.success && both.result.max_parcel_spin_rad > 0.5 {
+                " — placed by the thesis's criterion (the final position), but turned on its side"
+            } else {
+                ""
+            },
             defaults.spin_bandwidth,
             defaults.max_internal_force,
             outcome(&mu.result),
