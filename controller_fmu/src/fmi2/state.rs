@@ -44,7 +44,7 @@ pub struct SavedState {
 }
 
 const FORMAT: &str = "parcel_lift_controller.fmustate";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 fn bits<const N: usize>(a: [f64; N]) -> [u64; N] {
     a.map(f64::to_bits)
@@ -206,5 +206,7 @@ fn snapshot_is_finite(c: &ControllerSnapshot) -> bool {
             .chain(&a.last_tip_velocity)
             .all(|x| x.is_finite())
     });
-    arms && c.mass_estimate_arm.iter().chain(&c.lift_slip_ref).all(|x| x.is_finite())
+    let g = &c.grip;
+    let grip = g.reference.iter().chain([&g.last_spin, &g.integral, &g.moment_demand, &g.moment, &g.last_slip, &g.slip_force]);
+    arms && c.mass_estimate_arm.iter().chain(&c.lift_slip_ref).chain(grip).all(|x| x.is_finite())
 }
