@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
-use std::sync::Mutex;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
 
 use anyhow::{Context, Result, bail};
 use controller_fmu::control::force_closure::Eq34Form;
@@ -18,7 +18,8 @@ use mujoco_plant::MujocoPlant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::master::{Episode, NativeBackend, Scenario, run_episode, torque_limits, velocity_limits};
+use crate::fmu_backend::{ControllerKind, controller_backend};
+use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plot::{PALETTE, Panel, Series, write_png};
 
 /// One parcel of a robustness table, as printed in the thesis.
@@ -157,11 +158,26 @@ pub fn cell_scenario(c: &Cell, v: &Variant) -> Scenario {
     sc.consistent()
 }
 
+/// The controller the experiments' episodes step against, chosen once per process by
+/// [`use_controller`] (the CLI's `experiment --controller`, the FMU by default); the native
+/// library when nothing chose (the tests). Both give bitwise the same episodes.
+static CONTROLLER: OnceLock<(ControllerKind, PathBuf)> = OnceLock::new();
+
+/// Step every experiment's episodes against `kind` (`fmu`: that `.fmu` file).
+///
+/// # Errors
+/// If a controller was already chosen in this process.
+pub fn use_controller(kind: ControllerKind, fmu: &Path) -> Result<()> {
+    CONTROLLER.set((kind, fmu.to_path_buf())).map_err(|_| anyhow::anyhow!("the experiments' controller was already chosen"))
+}
+
 /// Run one episode of `sc`; `Err` carries the controller's refusal (out of reach).
 pub fn run_scenario(sc: &Scenario) -> Result<Episode, String> {
     let controller = Controller::new(sc.controller).map_err(|e| e.to_string())?;
+    let (kind, fmu) = CONTROLLER.get().map_or((&ControllerKind::Native, Path::new("")), |(k, p)| (k, p.as_path()));
+    let mut backend = controller_backend(kind, fmu, controller).map_err(|e| format!("{e:#}"))?;
     let mut plant = MujocoPlant::new(&sc.scene).map_err(|e| e.to_string())?;
-    run_episode(&mut plant, &mut NativeBackend(controller), sc).map_err(|e| format!("{e:#}"))
+    run_episode(&mut plant, backend.as_mut(), sc).map_err(|e| format!("{e:#}"))
 }
 
 fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {

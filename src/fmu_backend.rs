@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 use anyhow::{Context, Result, anyhow, bail};
-use controller_fmu::control::{Inputs, Outputs, Params};
+use controller_fmu::control::{Controller, Inputs, Outputs, Params};
 use controller_fmu::ports::{Causality, PortData, Variable, variable_named};
 use fmi::fmi2::Fmi2Error;
 use fmi::fmi2::import::Fmi2Import;
@@ -273,23 +273,24 @@ pub enum ControllerKind {
     Native,
 }
 
-/// The backend of `kind` for `params` (`fmu`: the `.fmu` file for [`ControllerKind::Fmu`]).
+/// The backend of `kind` for `controller` (checked parameters: its construction is where a
+/// bad parameter or an unreachable pose is refused); `fmu` is the `.fmu` file for
+/// [`ControllerKind::Fmu`], which is instantiated with the same parameters.
 ///
 /// # Errors
-/// Parameters the controller refuses, a missing FMU (an [`InputError`](crate::error::InputError)
-/// that says how to build it), or an FMU that does not load.
-pub fn controller_backend(kind: &ControllerKind, fmu: &Path, params: &Params) -> Result<Box<dyn ControllerBackend>> {
-    use controller_fmu::control::Controller;
-    use crate::error::InputError;
+/// A missing FMU (an [`InputError`](crate::error::InputError) that says how to build it), or an
+/// FMU that does not load.
+pub fn controller_backend(kind: &ControllerKind, fmu: &Path, controller: Controller) -> Result<Box<dyn ControllerBackend>> {
     Ok(match kind {
-        ControllerKind::Native => {
-            Box::new(crate::master::NativeBackend(Controller::new(*params).map_err(|e| InputError(e.to_string()))?))
-        }
+        ControllerKind::Native => Box::new(crate::master::NativeBackend(controller)),
         ControllerKind::Fmu => {
             if !fmu.is_file() {
-                bail!(InputError(format!("no FMU at {}: build it with `cargo xtask fmu` (or pass --fmu PATH)", fmu.display())));
+                bail!(crate::error::InputError(format!(
+                    "no FMU at {}: build it with `cargo xtask fmu` (or pass --fmu PATH)",
+                    fmu.display()
+                )));
             }
-            Box::new(FmuBackend::load(fmu, params)?)
+            Box::new(FmuBackend::load(fmu, controller.params())?)
         }
     })
 }

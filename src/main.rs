@@ -154,6 +154,13 @@ struct ExperimentArgs {
     /// Also write a Markdown report here (figures copied into `figures/` beside it).
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Which controller the episodes step against: its FMU (the product) or the same library
+    /// linked in-process (identical results, no FMU needed).
+    #[arg(long, value_enum, default_value = "fmu")]
+    controller: ControllerKind,
+    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
+    #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
+    fmu: PathBuf,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -359,8 +366,8 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
 fn run(args: RunArgs) -> Result<()> {
     let scenario = scenario_from(&args)?;
     // The native controller's checks first: bad parameters are input errors (exit 2) either way.
-    Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
-    let mut backend = controller_backend(&args.controller, &args.fmu, &scenario.controller)?;
+    let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
+    let mut backend = controller_backend(&args.controller, &args.fmu, controller)?;
     let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
     let episode = run_episode(&mut plant, backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;
@@ -399,6 +406,10 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         ExperimentName::Figures => parcel_lift::figures::FIGURES.to_vec(),
         other => vec![other.name()],
     };
+    if args.controller == ControllerKind::Fmu && !args.fmu.is_file() {
+        bail!(InputError(format!("no FMU at {}: build it with `cargo xtask fmu` (or pass --controller native)", args.fmu.display())));
+    }
+    parcel_lift::experiments::use_controller(args.controller, &args.fmu)?;
     let sections = run_experiments(&names, &args.out, jobs, args.resume)?;
     for s in &sections {
         println!("\n## {}\n\n{}", s.name, s.body);
