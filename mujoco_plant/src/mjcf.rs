@@ -80,9 +80,9 @@ pub enum MjcfError {
 
 /// Capsule radius of the link at depth `depth` in the chain (0 = base), m: 0.06 at the base,
 /// decreasing linearly to 0.04 at link 7 and staying there.
+/// (The shared definition is [`plant_api::link_capsule_radius`], which the rapier plant uses too.)
 pub fn capsule_radius(depth: usize) -> f64 {
-    // Rounded to 0.1 mm: a readable MJCF, and the radius is not a physical parameter.
-    ((0.06 - 0.02 * (depth.min(7) as f64) / 7.0) * 1e4).round() / 1e4
+    plant_api::link_capsule_radius(depth)
 }
 
 /// Quaternion `[w, x, y, z]` of URDF fixed-axis roll-pitch-yaw: R = Rz(yaw)·Ry(pitch)·Rx(roll).

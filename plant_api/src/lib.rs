@@ -189,6 +189,14 @@ impl SceneSpec {
     }
 }
 
+/// Collision capsule radius of the arm link at depth `depth` in the URDF chain (0 = base), m:
+/// 0.06 at the base, decreasing linearly to 0.04 at link 7 and staying there. The URDF has no
+/// collision geometry for the links, so every plant gives each link one capsule of this radius
+/// from the link origin to each child joint origin (rounded to 0.1 mm: not a physical parameter).
+pub fn link_capsule_radius(depth: usize) -> f64 {
+    ((0.06 - 0.02 * (depth.min(7) as f64) / 7.0) * 1e4).round() / 1e4
+}
+
 /// Joint torques commanded to both arms, N·m: `tau[arm][joint]`, arm 0 = arm 1, joints A1…A7.
 /// Positive about each joint's axis (URDF `axis`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
