@@ -13,11 +13,11 @@ use anyhow::{Context, Result, bail};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{Controller, Phase};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use mujoco_plant::MujocoPlant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::master::{Episode, NativeBackend, Scenario, run_episode, torque_limits, velocity_limits};
+use crate::plants::{PlantKind, new_plant};
 
 /// One parcel of a robustness table, as printed in the thesis.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -151,11 +151,18 @@ pub fn cell_scenario(c: &Cell, v: &Variant) -> Scenario {
     sc.consistent()
 }
 
-/// Run one episode of `sc`; `Err` carries the controller's refusal (out of reach).
+/// Run one episode of `sc` on the MuJoCo plant; `Err` carries the controller's refusal (out
+/// of reach).
 pub fn run_scenario(sc: &Scenario) -> Result<Episode, String> {
+    run_scenario_on(PlantKind::Mujoco, sc)
+}
+
+/// Run one episode of `sc` on plant `kind`; `Err` carries the controller's refusal (out of
+/// reach) or the plant's.
+pub fn run_scenario_on(kind: PlantKind, sc: &Scenario) -> Result<Episode, String> {
     let controller = Controller::new(sc.controller).map_err(|e| e.to_string())?;
-    let mut plant = MujocoPlant::new(&sc.scene).map_err(|e| e.to_string())?;
-    run_episode(&mut plant, &mut NativeBackend(controller), sc).map_err(|e| format!("{e:#}"))
+    let mut plant = new_plant(kind, &sc.scene).map_err(|e| e.to_string())?;
+    run_episode(plant.as_mut(), &mut NativeBackend(controller), sc).map_err(|e| format!("{e:#}"))
 }
 
 fn run_cell(index: usize, c: &Cell, v: &Variant) -> CellResult {

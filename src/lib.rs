@@ -4,6 +4,7 @@ pub mod error;
 pub mod inspect;
 pub mod fmu_backend;
 pub mod master;
+pub mod plants;
 pub mod record;
 pub mod plot;
 pub mod experiments;

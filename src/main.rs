@@ -7,9 +7,9 @@ use anyhow::{Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{ChainMode, Controller, Params};
-use mujoco_plant::MujocoPlant;
 use parcel_lift::fmu_backend::FmuBackend;
 use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episode};
+use parcel_lift::plants::{PlantKind, new_plant};
 use parcel_lift::record::write_episode;
 
 #[derive(Parser)]
@@ -205,6 +205,9 @@ struct RunArgs {
     /// Which controller steps against the plant: the native library or its FMU.
     #[arg(long, value_enum, default_value = "native")]
     controller: ControllerKind,
+    /// Which physics engine the episode runs on.
+    #[arg(long, value_enum, default_value_t = PlantKind::Mujoco)]
+    plant: PlantKind,
     /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
     #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
     fmu: PathBuf,
@@ -322,8 +325,8 @@ fn run(args: RunArgs) -> Result<()> {
             Box::new(FmuBackend::load(&args.fmu, &scenario.controller)?)
         }
     };
-    let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
-    let episode = run_episode(&mut plant, backend.as_mut(), &scenario)?;
+    let mut plant = new_plant(args.plant, &scenario.scene).map_err(|e| InputError(e.to_string()))?;
+    let episode = run_episode(plant.as_mut(), backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;
     let json = serde_json::to_string_pretty(&episode.summary)?;
     if args.json {

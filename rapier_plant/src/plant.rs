@@ -15,12 +15,23 @@ pub struct SolverSettings {
     pub contact_natural_frequency: f64,
     /// rapier's contact softness: damping ratio of the contact spring.
     pub contact_damping_ratio: f64,
+    /// Emulate torsional (spin) friction at the fingertip–parcel contacts, which rapier's point
+    /// contacts lack: a velocity motor about the contact normal between parcel and fingertip
+    /// link, target 0, its torque capped at `SceneSpec::torsional_friction` × the normal force
+    /// (MuJoCo's condim-6 spin friction law), solved implicitly with the contacts. `false`
+    /// gives rapier's bare point contacts.
+    pub torsional_friction: bool,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
         let soft = SpringCoefficients::<f64>::contact_defaults();
-        Self { solver_iterations: 4, contact_natural_frequency: soft.natural_frequency, contact_damping_ratio: soft.damping_ratio }
+        Self {
+            solver_iterations: 4,
+            contact_natural_frequency: soft.natural_frequency,
+            contact_damping_ratio: soft.damping_ratio,
+            torsional_friction: true,
+        }
     }
 }
 
@@ -47,6 +58,8 @@ pub struct RapierPlant {
     diverged: Option<String>,
     /// (multibody index, assembly id of each joint) per arm.
     dofs: [(MultibodyIndex, [usize; N_JOINTS]); N_ARMS],
+    /// Per arm, the spin-friction joint between the parcel and the fingertip link.
+    spin: [ImpulseJointHandle; N_ARMS],
 }
 
 impl std::fmt::Debug for RapierPlant {
@@ -84,8 +97,21 @@ impl RapierPlant {
         {
             return Err(PlantError::Backend(format!("invalid rapier solver settings {settings:?}")));
         }
-        let world = scene::build(spec).map_err(backend)?;
+        let mut world = scene::build(spec).map_err(backend)?;
+        let spin = std::array::from_fn(|a| {
+            let tip_body = world.colliders[world.arms[a].fingertip].parent().expect("attached");
+            // All axes free, one motor about x (set to the contact normal each substep); contacts
+            // between the two bodies stay on.
+            let joint = GenericJointBuilder::new(JointAxesMask::empty())
+                .contacts_enabled(true)
+                .motor_model(JointAxis::AngX, MotorModel::ForceBased)
+                .motor_velocity(JointAxis::AngX, 0.0, SPIN_DAMPING)
+                .motor_max_force(JointAxis::AngX, 0.0)
+                .build();
+            world.impulse_joints.insert(world.parcel, tip_body, joint, true)
+        });
         let mut plant = Self {
+            spin,
             spec: spec.clone(),
             settings,
             dofs: dofs_of(&world)?,
@@ -201,6 +227,35 @@ impl RapierPlant {
         }
     }
 
+    /// Points each spin-friction joint's motor axis along its fingertip contact's normal and
+    /// caps its torque at `torsional_friction` × the normal force of the last substep (0 without
+    /// contact, or with the emulation off).
+    fn update_spin_friction(&mut self) {
+        for a in 0..N_ARMS {
+            let (tip, parcel) = (self.world.arms[a].fingertip, self.world.parcel_collider);
+            let mut normal = None;
+            if self.settings.torsional_friction {
+                if let Some(pair) = self.narrow_phase.contact_pair(tip, parcel) {
+                    normal = pair.solver_manifolds().iter().find(|m| !m.data.solver_contacts.is_empty()).map(|m| m.data.normal);
+                }
+            }
+            let max_torque = match normal {
+                Some(_) => self.spec.torsional_friction * self.fingertip_force(a),
+                None => 0.0,
+            };
+            let n = normal.unwrap_or(Vector::X);
+            let body1 = *self.world.bodies[self.world.parcel].position();
+            let tip_body = self.world.colliders[tip].parent().expect("attached");
+            let body2 = *self.world.bodies[tip_body].position();
+            let world_frame = Rotation::from_rotation_arc(Vector::X, n.normalize());
+            if let Some(j) = self.world.impulse_joints.get_mut(self.spin[a], false) {
+                j.data.set_local_frame1(Pose::from_rotation(body1.rotation.inverse() * world_frame));
+                j.data.set_local_frame2(Pose::from_rotation(body2.rotation.inverse() * world_frame));
+                j.data.set_motor_max_force(JointAxis::AngX, max_torque);
+            }
+        }
+    }
+
     fn non_finite_state(&self) -> Option<String> {
         for arm in 0..N_ARMS {
             let mb = self.multibody(arm);
@@ -259,6 +314,10 @@ fn dofs_of(w: &World) -> Result<[(MultibodyIndex, [usize; N_JOINTS]); N_ARMS], P
     }
     Ok(out.try_into().expect("two arms"))
 }
+
+/// Damping of the spin-friction motor, N·m·s/rad: large, so that below the torque cap the
+/// relative spin is held near zero (the motor is solved implicitly, so this is stable).
+const SPIN_DAMPING: f64 = 1e4;
 
 /// The revolute coordinate of a multibody joint (rapier's free angular axis x).
 const ANG_X: usize = 3;
@@ -334,6 +393,7 @@ impl Plant for RapierPlant {
         let start = self.time;
         for i in 0..n {
             self.set_link_torques();
+            self.update_spin_friction();
             self.pipeline.step(
                 gravity,
                 &self.params,
