@@ -8,5 +8,6 @@ pub mod plants;
 pub mod record;
 pub mod plot;
 pub mod experiments;
+pub mod cross_sim;
 pub mod figures;
 pub mod report;

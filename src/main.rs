@@ -86,6 +86,9 @@ enum ExperimentName {
     Table42,
     /// All figures.
     Figures,
+    /// Cross-simulator validation: table 4.3, fig. 4.2's case and table 4.4 on MuJoCo and rapier.
+    #[value(name = "cross-sim")]
+    CrossSim,
     /// Every table and figure.
     All,
 }
@@ -107,6 +110,7 @@ impl ExperimentName {
             ExperimentName::Table41 => "table-4.1",
             ExperimentName::Fig49 => "fig-4.9",
             ExperimentName::Table42 => "table-4.2",
+            ExperimentName::CrossSim => "cross-sim",
             ExperimentName::Tables | ExperimentName::Figures | ExperimentName::All => "",
         }
     }

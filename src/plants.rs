@@ -3,7 +3,7 @@
 
 use mujoco_plant::MujocoPlant;
 use plant_api::{Plant, PlantError, SceneSpec};
-use rapier_plant::RapierPlant;
+use rapier_plant::{RapierPlant, SolverSettings};
 use serde::{Deserialize, Serialize};
 
 /// A physics engine for the scene.
@@ -13,19 +13,25 @@ pub enum PlantKind {
     /// MuJoCo 3.17 (`mujoco_plant`), the reference.
     #[default]
     Mujoco,
-    /// rapier3d-f64 0.36 (`rapier_plant`), the cross-check.
+    /// rapier3d-f64 0.36 (`rapier_plant`), the cross-check, with its emulated torsional
+    /// friction (as MuJoCo's condim-6 contacts).
     Rapier,
+    /// rapier with bare point contacts: no torsional friction at the fingertips.
+    #[value(name = "rapier-point")]
+    #[serde(rename = "rapier-point")]
+    RapierPoint,
 }
 
 impl PlantKind {
-    /// Both plants, reference first.
-    pub const ALL: [PlantKind; 2] = [PlantKind::Mujoco, PlantKind::Rapier];
+    /// The two engines compared, reference first.
+    pub const BOTH: [PlantKind; 2] = [PlantKind::Mujoco, PlantKind::Rapier];
 
     /// Lower-case name, as on the command line.
     pub fn name(self) -> &'static str {
         match self {
             PlantKind::Mujoco => "mujoco",
             PlantKind::Rapier => "rapier",
+            PlantKind::RapierPoint => "rapier-point",
         }
     }
 }
@@ -45,5 +51,8 @@ pub fn new_plant(kind: PlantKind, scene: &SceneSpec) -> Result<Box<dyn Plant>, P
     Ok(match kind {
         PlantKind::Mujoco => Box::new(MujocoPlant::new(scene)?),
         PlantKind::Rapier => Box::new(RapierPlant::new(scene)?),
+        PlantKind::RapierPoint => {
+            Box::new(RapierPlant::with_settings(scene, SolverSettings { torsional_friction: false, ..SolverSettings::default() })?)
+        }
     })
 }

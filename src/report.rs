@@ -10,7 +10,7 @@ use crate::experiments::{self as ex, GridOptions, Variant};
 use crate::figures::{FIGURES, run_figure};
 
 /// Every experiment, in report order.
-pub const EXPERIMENTS: [&str; 13] = [
+pub const EXPERIMENTS: [&str; 14] = [
     "table-4.3",
     "table-4.3-extended",
     "table-4.4",
@@ -24,6 +24,7 @@ pub const EXPERIMENTS: [&str; 13] = [
     "table-4.1",
     "fig-4.9",
     "table-4.2",
+    "cross-sim",
 ];
 
 /// One experiment's part of the report.
@@ -50,6 +51,7 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
             "table-4.5" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_5, &Variant::GRID, &opts)?),
             "table-4.6" => ex::grid_markdown(&ex::run_grid(name, &ex::TABLE_4_6, &Variant::GRID, &opts)?),
             "table-4.3-extended" => pool.install(|| ex::run_mass_limit(out))?,
+            "cross-sim" => crate::cross_sim::run_all(out, jobs)?,
             "joint-limits" => {
                 ex::run_joint_limits(out)?;
                 fs::read_to_string(out.join("joint-limits/table.md"))?
