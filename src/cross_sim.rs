@@ -72,7 +72,7 @@ pub fn cases() -> Vec<(Case, Vec<PlantKind>)> {
             v.push((Case { group: "table-4.3", cell, variant }, PlantKind::BOTH.to_vec()));
         }
     }
-    v.push((fig_4_2_case(), PlantKind::BOTH.to_vec()));
+    v.push((fig_4_2_case(), vec![PlantKind::Mujoco, PlantKind::Rapier, PlantKind::RapierPoint]));
     for cell in TABLE_4_4 {
         let variant = Variant { eq34: Eq34Form::Physics, adaptive: true };
         v.push((Case { group: "table-4.4", cell, variant }, vec![PlantKind::Mujoco, PlantKind::Rapier, PlantKind::RapierPoint]));
@@ -348,7 +348,49 @@ pub fn markdown(rows: &[Row]) -> String {
     md
 }
 
-/// The whole experiment with the default cases.
+/// What the report says about the comparison besides the generated tables: the setup, the
+/// physics sanity check, the timing, and why the plants disagree where they do. The numbers
+/// quoted are from the tests and benches named beside them (timings vary by machine, so they
+/// are not measured during the report run, which stays deterministic).
+pub const PREAMBLE: &str = "\
+The same controller, with the same parameters, on a second, independent engine: rapier3d-f64 0.36 \
+(`rapier_plant`), built from the same `models/iiwa14.urdf` (reduced-coordinate multibodies; joint torques applied \
+as equal and opposite link torques about the joint axis; no self-contacts; fingertip friction μ, floor friction from \
+the scene). `--plant rapier` runs any episode on it.
+
+* **Physics sanity (open loop, free arms, 1 s).** Torques recorded on MuJoCo and played open loop on both \
+plants (`rapier_plant/tests/physics.rs`): the fingertip kinematics agree to 2e-15 m; the joint trajectories, \
+moving up to 0.43 rad, differ by at most 5.6e-2 rad over 1 s (1.4e-3 rad over the first 0.5 s). The difference is \
+discretisation error: it halves exactly when the timestep halves (2.8e-2 rad at 1/1920 s; both integrators, MuJoCo's \
+implicitfast and rapier's semi-implicit Euler, are first order), rapier's solver iterations barely change it, and it \
+grows late because the open-loop arm under gravity compensation is only neutrally stable. (rapier's default joint \
+damping of 0.1 N·m·s/rad is switched off: the URDF has none.)
+* **Torsional friction.** rapier's contacts are points: nothing resists the parcel spinning about the line through \
+the two fingertip contacts. Even with the CoM on that line (table 4.3), small moments from the carry turn the \
+parcel: with bare point contacts (`parcel-lift run --plant rapier-point`, the default 5 kg case) the parcel rotates \
+65° about the squeeze axis during the carry, its corner reaches the floor and the place misses by 9 cm \
+(`missed_target`); in fig. 4.2's non-adaptive run below it tilts 41° and still lands within 24 mm. `rapier` therefore emulates MuJoCo's condim-6 spin \
+friction law (torque ≤ `torsional_friction` × normal force, 0.01 m) with a capped velocity motor about the contact \
+normal, solved implicitly with the contacts. Table 4.4 below measures what it holds: with the CoM displaced along \
+y or z, gravity has a moment m g d about the squeeze axis (3.7–5.2 N·m at d = 0.075 m) that only spin friction can \
+resist. Without it the +z and ±y cases flip (tilt ≈ 180°) and fail; −z hangs like a pendulum and ±x lies on the \
+squeeze axis, so those succeed on every plant. With it rapier matches MuJoCo's pattern.
+* **Squeeze force.** Through the carry both plants measure the commanded force (the carry peaks agree within a few \
+per cent). rapier's episode peak is an impulse at first touch (a rigid contact stopping the fingertip within one \
+substep) and a short contact during the pregrasp at 1.53 s, while the fingertip passes the parcel's top edge at a \
+gap of about 4 mm by the controller's kinematics (not yet explained; the parcel moves by 30 µm). MuJoCo's soft \
+contacts show neither.
+* **Disagreements in success** are all marginal cases where both plants slip by about the 30 mm failure threshold \
+(`failure.max_slip`) and land on either side of it: table 4.3's 7 kg cells under the printed eq. 3.4 (×μ squeezes \
+μ² = 0.64 times too little, so friction can carry only 2μN = s μ² m g = 0.96 m g: the parcel creeps in both, \
+MuJoCo 30.3 mm, rapier 28.8 mm), and table 4.4's 6 kg ±y cells, where the parcel swings to 120–140° in both plants \
+and slips 26–30 mm in rapier against 30 mm in MuJoCo. No case fails on one plant for a reason the other does not \
+show.
+* **Cost** (criterion, `cargo bench -p rapier_plant`, one 1/960 s step of the whole scene, one core of a shared \
+2-core machine): MuJoCo 28 µs, rapier 191 µs per step (6.9×; the parcel resting, arms still). A whole 7 s episode takes about 0.25 s on MuJoCo and 2.7 s on rapier.
+";
+
+/// The whole experiment with the default cases; returns the report section (Markdown).
 ///
 /// # Errors
 /// If the output cannot be written, or no fig. 4.2 picture was drawn.
@@ -357,5 +399,5 @@ pub fn run_all(out: &Path, jobs: usize) -> Result<String> {
     if !out.join(NAME).join("fig-4.2-overlay.png").is_file() {
         return Err(anyhow!("the fig. 4.2 overlay was not drawn"));
     }
-    Ok(markdown(&rows))
+    Ok(format!("{PREAMBLE}{}", markdown(&rows)))
 }

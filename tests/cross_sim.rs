@@ -41,3 +41,18 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
     assert!(md.contains("**1/1**") && md.contains("agree on success"), "{md}");
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn without_spin_friction_the_centred_parcel_turns_about_the_squeeze_axis() {
+    // rapier's bare point contacts (no torsional friction): the default 5 kg case's parcel turns
+    // about the line through the two contacts during the carry and misses the place; with the
+    // emulated spin friction it stays within a few degrees (first test).
+    let sc = Scenario::default();
+    let e = parcel_lift::experiments::run_scenario_on(PlantKind::RapierPoint, &sc).unwrap();
+    let r = cross_sim::plant_result(PlantKind::RapierPoint, &e);
+    eprintln!("{r:?}");
+    assert!(r.max_carry_tilt_deg > 30.0, "tilt {}°", r.max_carry_tilt_deg);
+    assert!(!r.success && r.final_position_error_m > 0.05, "{r:?}");
+    let ok = cross_sim::plant_result(PlantKind::Rapier, &parcel_lift::experiments::run_scenario_on(PlantKind::Rapier, &sc).unwrap());
+    assert!(ok.success && ok.max_carry_tilt_deg < 10.0, "{ok:?}");
+}
