@@ -233,12 +233,11 @@ impl RapierPlant {
     fn update_spin_friction(&mut self) {
         for a in 0..N_ARMS {
             let (tip, parcel) = (self.world.arms[a].fingertip, self.world.parcel_collider);
-            let mut normal = None;
-            if self.settings.torsional_friction {
-                if let Some(pair) = self.narrow_phase.contact_pair(tip, parcel) {
-                    normal = pair.solver_manifolds().iter().find(|m| !m.data.solver_contacts.is_empty()).map(|m| m.data.normal);
-                }
-            }
+            let normal = self
+                .narrow_phase
+                .contact_pair(tip, parcel)
+                .filter(|_| self.settings.torsional_friction)
+                .and_then(|pair| pair.solver_manifolds().iter().find(|m| !m.data.solver_contacts.is_empty()).map(|m| m.data.normal));
             let max_torque = match normal {
                 Some(_) => self.spec.torsional_friction * self.fingertip_force(a),
                 None => 0.0,

@@ -164,7 +164,7 @@ struct ArmBuilder<'a> {
 impl ArmBuilder<'_> {
     fn add_mprops(&mut self, body: RigidBodyHandle, mp: MassProperties) {
         match self.mprops.iter_mut().find(|(b, _)| *b == body) {
-            Some((_, acc)) => *acc = *acc + mp,
+            Some((_, acc)) => *acc += mp,
             None => self.mprops.push((body, mp)),
         }
     }
@@ -220,7 +220,7 @@ impl ArmBuilder<'_> {
                 }
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
                     let axis = vec3(j.axis.xyz.0);
-                    if !(axis.length() > 1e-9) {
+                    if axis.length().is_nan() || axis.length() <= 1e-9 {
                         return Err(BuildError::Unsupported(format!("joint {} has a zero axis", j.name)));
                     }
                     let axis = axis.normalize();
@@ -311,17 +311,16 @@ pub fn build(spec: &SceneSpec) -> Result<World, BuildError> {
         w.arms.push(b.arm);
     }
     for arm in &w.arms {
-        if let Some(link) = w.multibody_joints.rigid_body_link(arm.joints[0].child).copied() {
-            if let Some(mb) = w.multibody_joints.get_multibody_mut(link.multibody) {
-                mb.set_self_contacts_enabled(false);
-                // The root is a fixed body: this turns the multibody's provisional free root
-                // joint (6 dofs) into a fixed one, so the joints' dof indices are final.
-                mb.forward_kinematics(&w.bodies, true);
-                mb.update_rigid_bodies(&mut w.bodies, true);
-                // rapier gives every revolute dof a default damping of 0.1 N·m·s/rad; the URDF
-                // (and the MuJoCo plant) have none.
-                mb.damping_mut().fill(0.0);
-            }
+        let link = w.multibody_joints.rigid_body_link(arm.joints[0].child).copied();
+        if let Some(mb) = link.and_then(|l| w.multibody_joints.get_multibody_mut(l.multibody)) {
+            mb.set_self_contacts_enabled(false);
+            // The root is a fixed body: this turns the multibody's provisional free root joint
+            // (6 dofs) into a fixed one, so the joints' dof indices are final.
+            mb.forward_kinematics(&w.bodies, true);
+            mb.update_rigid_bodies(&mut w.bodies, true);
+            // rapier gives every revolute dof a default damping of 0.1 N·m·s/rad; the URDF (and
+            // the MuJoCo plant) have none.
+            mb.damping_mut().fill(0.0);
         }
     }
     // The parcel: box centre at the body origin, CoM offset, solid-box inertia about the CoM.
