@@ -375,11 +375,13 @@ normal, solved implicitly with the contacts. Table 4.4 below measures what it ho
 y or z, gravity has a moment m g d about the squeeze axis (3.7–5.2 N·m at d = 0.075 m) that only spin friction can \
 resist. Without it the +z and ±y cases flip (tilt ≈ 180°) and fail; −z hangs like a pendulum and ±x lies on the \
 squeeze axis, so those succeed on every plant. With it rapier matches MuJoCo's pattern.
-* **Squeeze force.** Through the carry both plants measure the commanded force (the carry peaks agree within a few \
-per cent). rapier's episode peak is an impulse at first touch (a rigid contact stopping the fingertip within one \
-substep) and a short contact during the pregrasp at 1.53 s, while the fingertip passes the parcel's top edge at a \
-gap of about 4 mm by the controller's kinematics (not yet explained; the parcel moves by 30 µm). MuJoCo's soft \
-contacts show neither.
+* **Squeeze force.** Through the carry both plants measure about the commanded force, but rapier's trace has \
+short spikes at lift-off and touch-down, where its rigid contacts and the floor hand the load over within a \
+substep: carry peaks agree within 10 % for the 0.2 m parcels and are up to 2× MuJoCo's for some 0.3–0.4 m ones. \
+rapier's episode peak (350–1700 N) is not the squeeze at all: in every case it registers a one-substep contact \
+impulse during the pregrasp (1.4–1.5 s in the 5 kg 0.2 m and 0.4 m runs inspected), while the fingertips pass the \
+parcel's top edges at a gap of about 4 mm by the controller's kinematics (0.2 m run; not yet explained; the parcel \
+moves by 30 µm). MuJoCo reports no contact there.
 * **Disagreements in success** are all marginal cases where both plants slip by about the 30 mm failure threshold \
 (`failure.max_slip`) and land on either side of it: table 4.3's 7 kg cells under the printed eq. 3.4 (×μ squeezes \
 μ² = 0.64 times too little, so friction can carry only 2μN = s μ² m g = 0.96 m g: the parcel creeps in both, \
