@@ -19,7 +19,14 @@
 //!   contacts. With the CoM on that line (all table 4.3 cells) there is no torque about it;
 //!   with the CoM displaced along y or z (table 4.4) gravity's moment about the squeeze axis
 //!   `m g d` must be held by friction torque, which MuJoCo's condim-6 contacts give
-//!   (`torsional_friction` · N per fingertip) and rapier's cannot: the parcel swings.
+//!   (`torsional_friction` · N per fingertip) and rapier's cannot: the parcel swings. In practice
+//!   even the centred parcel turns during the carry (65° for the default 5 kg case, which then
+//!   misses the place), so the plant emulates MuJoCo's spin-friction law by default
+//!   ([`SolverSettings::torsional_friction`]: a velocity motor about the contact normal between
+//!   parcel and fingertip link, torque capped at `torsional_friction` × N, solved implicitly
+//!   with the contacts); switch it off for rapier's bare point contacts.
+//! * **Defaults changed from rapier's.** rapier gives every multibody dof a damping of
+//!   0.1 N·m·s/rad; it is set to 0 (the URDF has none).
 //! * **Joint torques.** rapier has no joint-space force input for multibodies, so joint torque
 //!   τ_j is applied as a couple: +τ_j about the joint axis on the child link, −τ_j on the
 //!   parent, set before every substep. Through the link Jacobians this is exactly τ_j on joint

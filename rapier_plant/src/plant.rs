@@ -206,9 +206,10 @@ impl RapierPlant {
         );
     }
 
-    /// Sets the link torques for the applied joint torques (eq.: τ_j about the joint axis on
-    /// the child link, −τ_j on the parent; J_jᵀ maps the pair to exactly τ_j on joint j and
-    /// nothing on the joints above it).
+    /// Sets the link torques for the applied joint torques: τ_j about the joint axis (world
+    /// coordinates) on the child link and −τ_j on the parent. A pure couple does no work on any
+    /// joint but j (the angular Jacobian columns of the joints above j are equal for parent and
+    /// child), so through the link Jacobians the pair is exactly τ_j on joint j.
     fn set_link_torques(&mut self) {
         let bodies = &mut self.world.bodies;
         for arm in &self.world.arms {
