@@ -367,29 +367,32 @@ grows late because the open-loop arm under gravity compensation is only neutrall
 damping of 0.1 N·m·s/rad is switched off: the URDF has none.)
 * **Torsional friction.** rapier's contacts are points: nothing resists the parcel spinning about the line through \
 the two fingertip contacts. Even with the CoM on that line (table 4.3), small moments from the carry turn the \
-parcel: with bare point contacts (`parcel-lift run --plant rapier-point`, the default 5 kg case) the parcel rotates \
-65° about the squeeze axis during the carry, its corner reaches the floor and the place misses by 9 cm \
-(`missed_target`); in fig. 4.2's non-adaptive run below it tilts 41° and still lands within 24 mm. `rapier` therefore emulates MuJoCo's condim-6 spin \
-friction law (torque ≤ `torsional_friction` × normal force, 0.01 m) with a capped velocity motor about the contact \
-normal, solved implicitly with the contacts. Table 4.4 below measures what it holds: with the CoM displaced along \
-y or z, gravity has a moment m g d about the squeeze axis (3.7–5.2 N·m at d = 0.075 m) that only spin friction can \
-resist. Without it the +z and ±y cases flip (tilt ≈ 180°) and fail; −z hangs like a pendulum and ±x lies on the \
-squeeze axis, so those succeed on every plant. With it rapier matches MuJoCo's pattern.
-* **Squeeze force.** Through the carry both plants measure about the commanded force, but rapier's trace has \
-short spikes at lift-off and touch-down, where its rigid contacts and the floor hand the load over within a \
-substep: carry peaks agree within 10 % for the 0.2 m parcels and are up to 2× MuJoCo's for some 0.3–0.4 m ones. \
-rapier's episode peak (350–1700 N) is not the squeeze at all: in every case it registers a one-substep contact \
-impulse during the pregrasp (1.4–1.5 s in the 5 kg 0.2 m and 0.4 m runs inspected), while the fingertips pass the \
-parcel's top edges at a gap of about 4 mm by the controller's kinematics (0.2 m run; not yet explained; the parcel \
-moves by 30 µm). MuJoCo reports no contact there.
-* **Disagreements in success** are all marginal cases where both plants slip by about the 30 mm failure threshold \
-(`failure.max_slip`) and land on either side of it: table 4.3's 7 kg cells under the printed eq. 3.4 (×μ squeezes \
-μ² = 0.64 times too little, so friction can carry only 2μN = s μ² m g = 0.96 m g: the parcel creeps in both, \
-MuJoCo 30.3 mm, rapier 28.8 mm), and table 4.4's 6 kg ±y cells, where the parcel swings to 120–140° in both plants \
-and slips 26–30 mm in rapier against 30 mm in MuJoCo. No case fails on one plant for a reason the other does not \
-show.
+parcel: with bare point contacts (`parcel-lift run --plant rapier-point`, the default 5 kg case) the parcel turns \
+by up to 114° about the squeeze axis during the carry (it still lands, 5.9 mm off against 1.5 mm with spin \
+friction; 43° in fig. 4.2's non-adaptive run below). `rapier` therefore emulates MuJoCo's condim-6 spin friction law (torque ≤ \
+`torsional_friction` × normal force, 0.01 m) with a capped velocity motor about the contact normal, solved \
+implicitly with the contacts. Table 4.4 below measures what spin friction holds: with the CoM displaced along y or \
+z, gravity has a moment m g d about the squeeze axis (3.7–5.2 N·m at d = 0.075 m) that only spin friction can \
+resist. With bare point contacts the +z parcels turn upside down (tilt ≈ 180°) and the ±y ones swing to 160–180°; \
+most still land within the 50 mm place tolerance, but 5–45 mm off instead of 0–5 mm, and the 6 and 7 kg +y cells \
+miss. −z hangs like a pendulum and ±x lies on the squeeze axis: small tilts on every plant. MuJoCo's 0.01 m spin \
+friction cannot hold m g d either: its ±y parcels swing to 93–125°, as do rapier's with the emulation.
+* **Squeeze force.** Through the carry both plants measure about the commanded force; rapier's trace has short \
+spikes at first touch, lift-off and touch-down, where its rigid contacts take up load within a substep (MuJoCo's \
+are soft), so its episode and carry peaks are higher (columns *peak squeeze* and *carry peak*). rapier's contact \
+recycling (reusing a manifold's frozen anchors while the bodies move little) is switched off: with it, the \
+fingertips sliding past the parcel's top edges in the pregrasp met a phantom contact of about 370 N for one substep \
+at a true gap of 4 mm.
+* **Disagreements in success.** Table 4.3: the 7 kg cells under the printed eq. 3.4, where ×μ squeezes μ² = 0.64 \
+times too little, so friction can carry only 2μN = s μ² m g = 0.96 m g: the parcel creeps down in both plants, by \
+30–31 mm in MuJoCo and 24–28 mm in rapier, either side of the 30 mm failure threshold (`failure.max_slip`): the same \
+physics, a marginal case. Table 4.4: the 6 and 7 kg ±y cells, where the parcel swings to 93–134° in both plants; \
+MuJoCo's then slides 30 mm along the fingertips, rapier's 6–11 mm. Likely cause: MuJoCo's elliptic condim-6 cone \
+couples spin and slide (friction spent resisting the swing is not available against the weight), while the \
+emulation caps spin friction separately from rapier's Coulomb cone, so rapier holds more while the parcel swings.
 * **Cost** (criterion, `cargo bench -p rapier_plant`, one 1/960 s step of the whole scene, one core of a shared \
-2-core machine): MuJoCo 28 µs, rapier 191 µs per step (6.9×; the parcel resting, arms still). A whole 7 s episode takes about 0.25 s on MuJoCo and 2.7 s on rapier.
+2-core machine): MuJoCo 28 µs, rapier 191 µs per step (6.9×; the parcel resting, arms still; measured with \
+contact recycling on). A whole 7 s episode takes about 0.25 s on MuJoCo and 2.7 s on rapier.
 ";
 
 /// The whole experiment with the default cases; returns the report section (Markdown).

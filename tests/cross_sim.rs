@@ -45,14 +45,13 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
 #[test]
 fn without_spin_friction_the_centred_parcel_turns_about_the_squeeze_axis() {
     // rapier's bare point contacts (no torsional friction): the default 5 kg case's parcel turns
-    // about the line through the two contacts during the carry and misses the place; with the
-    // emulated spin friction it stays within a few degrees (first test).
+    // about the line through the two contacts during the carry (measured: 114°); with the
+    // emulated spin friction it stays within a few degrees.
     let sc = Scenario::default();
-    let e = parcel_lift::experiments::run_scenario_on(PlantKind::RapierPoint, &sc).unwrap();
-    let r = cross_sim::plant_result(PlantKind::RapierPoint, &e);
-    eprintln!("{r:?}");
-    assert!(r.max_carry_tilt_deg > 30.0, "tilt {}°", r.max_carry_tilt_deg);
-    assert!(!r.success && r.final_position_error_m > 0.05, "{r:?}");
-    let ok = cross_sim::plant_result(PlantKind::Rapier, &parcel_lift::experiments::run_scenario_on(PlantKind::Rapier, &sc).unwrap());
-    assert!(ok.success && ok.max_carry_tilt_deg < 10.0, "{ok:?}");
+    let run = |p| cross_sim::plant_result(p, &parcel_lift::experiments::run_scenario_on(p, &sc).unwrap());
+    let (point, spin) = (run(PlantKind::RapierPoint), run(PlantKind::Rapier));
+    eprintln!("{point:?}\n{spin:?}");
+    assert!(point.max_carry_tilt_deg > 60.0, "tilt {}°", point.max_carry_tilt_deg);
+    assert!(spin.success && spin.max_carry_tilt_deg < 10.0, "{spin:?}");
+    assert!(point.final_position_error_m > spin.final_position_error_m);
 }

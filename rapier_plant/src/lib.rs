@@ -20,8 +20,8 @@
 //!   with the CoM displaced along y or z (table 4.4) gravity's moment about the squeeze axis
 //!   `m g d` must be held by friction torque, which MuJoCo's condim-6 contacts give
 //!   (`torsional_friction` · N per fingertip) and rapier's cannot: the parcel swings. In practice
-//!   even the centred parcel turns during the carry (65° for the default 5 kg case, which then
-//!   misses the place), so the plant emulates MuJoCo's spin-friction law by default
+//!   even the centred parcel turns during the carry (up to 114° about the squeeze axis in the
+//!   default 5 kg case), so the plant emulates MuJoCo's spin-friction law by default
 //!   ([`SolverSettings::torsional_friction`]: a velocity motor about the contact normal between
 //!   parcel and fingertip link, torque capped at `torsional_friction` × N, solved implicitly
 //!   with the contacts); switch it off for rapier's bare point contacts.

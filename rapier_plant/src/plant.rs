@@ -131,6 +131,11 @@ impl RapierPlant {
         };
         plant.params.dt = spec.timestep;
         plant.params.num_solver_iterations = settings.solver_iterations;
+        // rapier's contact recycling keeps a pair's manifold (its body-local anchors and normal)
+        // while the bodies move less than the recycle distance. A fingertip sliding past the
+        // parcel's top edge in the pregrasp then closes the frozen gap and meets a phantom contact
+        // (~370 N for one substep at a true gap of 4 mm). Recompute the contacts every step.
+        plant.params.contact_recycling = false;
         plant.params.contact_softness = SpringCoefficients::new(settings.contact_natural_frequency, settings.contact_damping_ratio);
         for arm in 0..N_ARMS {
             plant.set_arm_state(arm, &spec.arm_start_q[arm], &[0.0; N_JOINTS]);
