@@ -391,8 +391,8 @@ MuJoCo's then slides 30 mm along the fingertips, rapier's 6–11 mm. Likely caus
 couples spin and slide (friction spent resisting the swing is not available against the weight), while the \
 emulation caps spin friction separately from rapier's Coulomb cone, so rapier holds more while the parcel swings.
 * **Cost** (criterion, `cargo bench -p rapier_plant`, one 1/960 s step of the whole scene, one core of a shared \
-2-core machine): MuJoCo 28 µs, rapier 191 µs per step (6.9×; the parcel resting, arms still; measured with \
-contact recycling on). A whole 7 s episode takes about 0.25 s on MuJoCo and 2.7 s on rapier.
+2-core machine, so the absolute numbers vary with its load; the ratio does not): MuJoCo 17 µs, rapier 117 µs per \
+step (6.8×; the parcel resting, arms still). A whole 7 s episode takes about 0.25 s on MuJoCo and 2.7 s on rapier.
 ";
 
 /// The whole experiment with the default cases; returns the report section (Markdown).
