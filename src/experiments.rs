@@ -14,12 +14,12 @@ use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{Controller, Phase};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plotters::style::RGBColor;
-use mujoco_plant::MujocoPlant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
+use crate::plants::{PlantKind, new_plant};
 use crate::plot::{PALETTE, Panel, Series, write_png};
 
 /// One parcel of a robustness table, as printed in the thesis.
@@ -171,13 +171,20 @@ pub fn use_controller(kind: ControllerKind, fmu: &Path) -> Result<()> {
     CONTROLLER.set((kind, fmu.to_path_buf())).map_err(|_| anyhow::anyhow!("the experiments' controller was already chosen"))
 }
 
-/// Run one episode of `sc`; `Err` carries the controller's refusal (out of reach).
+/// Run one episode of `sc` on the MuJoCo plant; `Err` carries the controller's refusal (out
+/// of reach).
 pub fn run_scenario(sc: &Scenario) -> Result<Episode, String> {
+    run_scenario_on(PlantKind::Mujoco, sc)
+}
+
+/// Run one episode of `sc` on plant `kind`; `Err` carries the controller's refusal (out of
+/// reach) or the plant's.
+pub fn run_scenario_on(kind: PlantKind, sc: &Scenario) -> Result<Episode, String> {
     let controller = Controller::new(sc.controller).map_err(|e| e.to_string())?;
-    let (kind, fmu) = CONTROLLER.get().map_or((&ControllerKind::Native, Path::new("")), |(k, p)| (k, p.as_path()));
-    let mut backend = controller_backend(kind, fmu, controller).map_err(|e| format!("{e:#}"))?;
-    let mut plant = MujocoPlant::new(&sc.scene).map_err(|e| e.to_string())?;
-    run_episode(&mut plant, backend.as_mut(), sc).map_err(|e| format!("{e:#}"))
+    let (backend_kind, fmu) = CONTROLLER.get().map_or((&ControllerKind::Native, Path::new("")), |(k, p)| (k, p.as_path()));
+    let mut backend = controller_backend(backend_kind, fmu, controller).map_err(|e| format!("{e:#}"))?;
+    let mut plant = new_plant(kind, &sc.scene).map_err(|e| e.to_string())?;
+    run_episode(plant.as_mut(), backend.as_mut(), sc).map_err(|e| format!("{e:#}"))
 }
 
 fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {

@@ -7,9 +7,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{ChainMode, Controller, Params};
-use mujoco_plant::MujocoPlant;
 use parcel_lift::fmu_backend::{ControllerKind, controller_backend};
 use parcel_lift::master::{Scenario, run_episode};
+use parcel_lift::plants::{PlantKind, new_plant};
 use parcel_lift::record::write_episode;
 
 #[derive(Parser)]
@@ -110,6 +110,9 @@ enum ExperimentName {
     Ablations,
     /// All figures.
     Figures,
+    /// Cross-simulator validation: table 4.3, fig. 4.2's case and table 4.4 on MuJoCo and rapier.
+    #[value(name = "cross-sim")]
+    CrossSim,
     /// Every table and figure.
     All,
 }
@@ -132,6 +135,7 @@ impl ExperimentName {
             ExperimentName::Fig49 => "fig-4.9",
             ExperimentName::Table42 => "table-4.2",
             ExperimentName::Ablations => "ablations",
+            ExperimentName::CrossSim => "cross-sim",
             ExperimentName::Tables | ExperimentName::Figures | ExperimentName::All => "",
         }
     }
@@ -238,6 +242,9 @@ struct RunArgs {
     /// linked in-process.
     #[arg(long, value_enum, default_value = "fmu")]
     controller: ControllerKind,
+    /// Which physics engine the episode runs on.
+    #[arg(long, value_enum, default_value_t = PlantKind::Mujoco)]
+    plant: PlantKind,
     /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
     #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
     fmu: PathBuf,
@@ -368,8 +375,8 @@ fn run(args: RunArgs) -> Result<()> {
     // The native controller's checks first: bad parameters are input errors (exit 2) either way.
     let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
     let mut backend = controller_backend(&args.controller, &args.fmu, controller)?;
-    let mut plant = MujocoPlant::new(&scenario.scene).map_err(|e| InputError(e.to_string()))?;
-    let episode = run_episode(&mut plant, backend.as_mut(), &scenario)?;
+    let mut plant = new_plant(args.plant, &scenario.scene).map_err(|e| InputError(e.to_string()))?;
+    let episode = run_episode(plant.as_mut(), backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;
     let json = serde_json::to_string_pretty(&episode.summary)?;
     if args.json {

@@ -11,7 +11,7 @@ use crate::figures::{FIGURES, FigureNumbers, run_figure};
 use crate::master::Scenario;
 
 /// Every experiment, in report order; the last, `ablations`, also writes the analysis.
-pub const EXPERIMENTS: [&str; 14] = [
+pub const EXPERIMENTS: [&str; 15] = [
     "table-4.3",
     "table-4.3-extended",
     "table-4.4",
@@ -25,6 +25,7 @@ pub const EXPERIMENTS: [&str; 14] = [
     "table-4.1",
     "fig-4.9",
     "table-4.2",
+    "cross-sim",
     "ablations",
 ];
 
@@ -63,6 +64,7 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
                 findings.mass_limits = limits;
                 md
             }
+            "cross-sim" => crate::cross_sim::run_all(out, jobs)?,
             "joint-limits" => {
                 ex::run_joint_limits(out)?;
                 fs::read_to_string(out.join("joint-limits/table.md"))?
