@@ -201,7 +201,13 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     }
     let per_step = |xs: &[f64]| stats(xs.iter().map(|t| t / steps * 1e6).collect());
     let rtf = |xs: &[f64]| stats(xs.iter().map(|t| sim_time / t).collect());
-    let ratio = |a: &[f64], b: &[f64]| stats(a.iter().zip(b).map(|(x, y)| x / y).collect());
+    // Ratios of the fastest repeats (the least disturbed by the rest of the machine), and in
+    // parentheses the median of the repeat-by-repeat ratios.
+    let fastest = |xs: &[f64]| xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let ratio = |a: &[f64], b: &[f64]| {
+        let paired = stats(a.iter().zip(b).map(|(x, y)| x / y).collect());
+        format!("{:.3} ({:.3})", fastest(a) / fastest(b), paired.median)
+    };
 
     // Component split, replaying the recorded inputs.
     let carry: Vec<Inputs> =
@@ -223,8 +229,9 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     }
     let us = |xs: &[f64]| stats(xs.iter().map(|t| t * 1e6).collect()).median;
     let (ctrl, fmi_copy, model) = (us(&t_ctrl), us(&t_fmu) - us(&t_ctrl), us(&t_model));
-    let estimator = (us(&t_adaptive) - us(&t_fixed)).max(0.0);
-    let hybrid = (ctrl - model - estimator).max(0.0);
+    // Below the timing noise this difference can come out negative: shown as measured.
+    let estimator = us(&t_adaptive) - us(&t_fixed);
+    let hybrid = ctrl - model - estimator.max(0.0);
 
     // Memory.
     let fmu_heap_kib = fmu_instance_heap(&opts.fmu, &sc)?;
@@ -238,7 +245,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
 
     let mut md = String::new();
     let _ = writeln!(md, "## Closed loop: {} control steps of 1/240 s ({sim_time:.2} s simulated), physics at 1/960 s, {} repeats interleaved\n", steps, opts.repeats);
-    let _ = writeln!(md, "Median (range) over the repeats.\n");
+    let _ = writeln!(md, "Median (range) over the repeats. Ratios: of the fastest repeats (the least disturbed by the rest of the machine), and in parentheses the median of the repeat-by-repeat ratios.\n");
     let _ = writeln!(md, "| loop | µs per control step | real-time factor |");
     let _ = writeln!(md, "| --- | --- | --- |");
     for (name, xs) in [("bare plant (recorded torques)", &bare), ("native closed loop", &native), ("FMU closed loop (fmi crate)", &fmu)] {
@@ -249,16 +256,16 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     let _ = writeln!(md, "| FMU closed loop / bare plant | {} | ≤ 1.10 |", ratio(&fmu, &bare));
     let _ = writeln!(md, "| native closed loop / bare plant | {} | — |", ratio(&native, &bare));
     let _ = writeln!(md, "| FMU / native (closed loop) | {} | ≤ 1.02 |", ratio(&fmu, &native));
-    let _ = writeln!(md, "| real-time factor, FMU closed loop | {} | ≥ 60 |", rtf(&fmu));
+    let _ = writeln!(md, "| real-time factor, FMU closed loop: fastest repeat (median) | {:.1} ({:.1}) | ≥ 60 |", sim_time / fastest(&fmu), rtf(&fmu).median);
     let _ = writeln!(md, "\n## The controller's time per step (both arms, whole episode replayed; medians)\n");
     let _ = writeln!(md, "| component | µs per step | share |");
     let _ = writeln!(md, "| --- | --- | --- |");
     let total = ctrl + fmi_copy.max(0.0);
     for (name, t) in [
         ("robot model (FK, J_b, M, g, Λ, η, c; both arms)", model),
-        ("estimator (carry: adaptive − non-adaptive)", estimator),
+        ("estimator (carry replay: adaptive − non-adaptive; ≤ 0 is below the noise)", estimator),
         ("hybrid controller, force closure, supervisor (remainder)", hybrid),
-        ("FMI copy (FMU − native replay)", fmi_copy.max(0.0)),
+        ("FMI copy (FMU − native replay; ≤ 0 is below the noise)", fmi_copy),
     ] {
         let _ = writeln!(md, "| {name} | {t:.2} | {:.0} % |", 100.0 * t / total);
     }

@@ -48,7 +48,7 @@ enum Command {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Repeats of each timed loop (medians and ranges are reported).
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u64).range(1..=1000))]
     repeats: u64,
     /// The FMU (written by `cargo xtask fmu`).
     #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
