@@ -303,7 +303,7 @@ pub const PROFILE_NOTES: &str = r#"## Where the time goes (callgrind)
 Instruction counts do not depend on the machine's load; wall times on a shared 2-core machine
 do. `valgrind --tool=callgrind --toggle-collect='*Controller*step*'
 target/release/examples/profile_controller_step` (the benchmark episode, then its carry
-replayed 20 times, ≈ 12 400 steps) gives ≈ 51 000 instructions per control step for both arms
+replayed 20 times, ≈ 12 800 steps) gives ≈ 50 500 instructions per control step for both arms
 (locked A3, full dynamics, adaptive):
 
 | part of `Controller::step` | share of its instructions |
