@@ -19,10 +19,9 @@ use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episod
 use plant_api::{Actuation, Plant};
 
 fn scenario(chain: ChainMode) -> Scenario {
-    let mut sc = Scenario::default();
+    let mut sc = parcel_lift::bench::bench_scenario();
     sc.controller.chain = chain;
-    sc.controller.estimator.adaptive = true;
-    sc.consistent()
+    sc
 }
 
 fn fmu() -> Option<PathBuf> {

@@ -14,13 +14,9 @@ use parcel_lift::fmu_backend::FmuBackend;
 use parcel_lift::master::{ControllerBackend, NativeBackend, Scenario, run_episode};
 use parcel_lift::record::timeseries_csv;
 
+/// The 5 kg / 0.2 m / 2 s adaptive case of the controller issue (also the benchmark's).
 fn scenario() -> Scenario {
-    let mut sc = Scenario::default();
-    sc.scene.parcel_mass = 5.0;
-    sc.scene.parcel_size = [0.2; 3];
-    sc.controller.trajectory.duration = 2.0;
-    sc.controller.estimator.adaptive = true;
-    sc.consistent()
+    parcel_lift::bench::bench_scenario()
 }
 
 fn csv(sc: &Scenario, backend: &mut dyn ControllerBackend) -> String {

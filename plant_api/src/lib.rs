@@ -215,6 +215,14 @@ pub struct Actuation {
     pub tau: [[f64; N_JOINTS]; N_ARMS],
 }
 
+impl Actuation {
+    /// The first torque that is not finite, as (arm, joint), 0-based: a plant keeps its
+    /// previous torques and refuses to step until a finite one arrives.
+    pub fn first_non_finite(&self) -> Option<(usize, usize)> {
+        self.tau.iter().enumerate().find_map(|(arm, tau)| tau.iter().position(|t| !t.is_finite()).map(|j| (arm, j)))
+    }
+}
+
 /// What the plant reports after a step. All vectors in the world frame.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Sensors {

@@ -369,12 +369,9 @@ impl Plant for RapierPlant {
     }
 
     fn apply(&mut self, act: &Actuation) {
-        self.bad_torque = None;
-        for (arm, tau) in act.tau.iter().enumerate() {
-            if let Some(j) = tau.iter().position(|t| !t.is_finite()) {
-                self.bad_torque = Some((arm, j));
-                return; // keep the previous torques; `step` refuses until a finite apply
-            }
+        self.bad_torque = act.first_non_finite();
+        if self.bad_torque.is_some() {
+            return; // keep the previous torques; `step` refuses until a finite apply
         }
         for (arm, tau) in act.tau.iter().enumerate() {
             for (j, &t) in tau.iter().enumerate() {
