@@ -194,9 +194,14 @@ impl RapierPlant {
     fn refresh_contacts(&mut self) {
         let mut p = self.params;
         p.dt = 0.0;
+        self.run_pipeline(&p);
+    }
+
+    /// One call of rapier's physics pipeline with `params` (its `dt` is the step taken).
+    fn run_pipeline(&mut self, params: &IntegrationParameters) {
         self.pipeline.step(
             Vector::from_array(self.spec.gravity),
-            &p,
+            params,
             &mut self.islands,
             &mut self.broad_phase,
             &mut self.narrow_phase,
@@ -391,26 +396,12 @@ impl Plant for RapierPlant {
         if let Some(what) = self.diverged.clone().or_else(|| self.non_finite_state()) {
             return Err(PlantError::NonFiniteState { time: self.time, what });
         }
-        let gravity = Vector::from_array(self.spec.gravity);
         let start = self.time;
         for i in 0..n {
             self.set_link_torques();
             self.update_spin_friction();
-            self.pipeline.step(
-                gravity,
-                &self.params,
-                &mut self.islands,
-                &mut self.broad_phase,
-                &mut self.narrow_phase,
-                &mut self.world.bodies,
-                &mut self.world.colliders,
-                &mut self.world.impulse_joints,
-                &mut self.world.multibody_joints,
-                &mut self.soft_bodies,
-                &mut self.ccd,
-                &(),
-                &(),
-            );
+            let params = self.params;
+            self.run_pipeline(&params);
             // Time as MuJoCo counts it: start + i·timestep, no accumulated rounding.
             self.time = start + (i + 1) as f64 * self.spec.timestep;
         }
