@@ -9,16 +9,12 @@
 //! (A3 held at 0) and every joint-indexed quantity has the six joints A1, A2, A4…A7.
 
 use anyhow::Result;
-use controller_fmu::model::{Arm, ChainMode};
+use controller_fmu::control::N_JOINTS;
+use controller_fmu::model::{Arm, ChainMode, LOCKED_A3_DOFS};
 use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 
 use crate::error::InputError;
-
-/// Joints A1…A7.
-const N_JOINTS: usize = 7;
-/// The joints of the 6-DoF model (A3 locked), as indices into A1…A7.
-const LOCKED_A3_JOINTS: [usize; 6] = [0, 1, 3, 4, 5, 6];
 
 /// Arguments of `parcel-lift inspect`.
 #[derive(Clone, Debug, clap::Args)]
@@ -107,8 +103,8 @@ pub fn report(args: &InspectArgs) -> Result<Report> {
             }
         }
         let arm6 = Arm::<6>::iiwa14(ChainMode::LockedA3)?;
-        let pick = |v: &[f64; N_JOINTS]| SVector::<f64, 6>::from_fn(|i, _| v[LOCKED_A3_JOINTS[i]]);
-        Ok(evaluate(&arm6, &pick(&q), &pick(&qd), LOCKED_A3_JOINTS.map(|i| JOINT_NAMES[i]).to_vec()))
+        let pick = |v: &[f64; N_JOINTS]| SVector::<f64, 6>::from_fn(|i, _| v[LOCKED_A3_DOFS[i]]);
+        Ok(evaluate(&arm6, &pick(&q), &pick(&qd), LOCKED_A3_DOFS.map(|i| JOINT_NAMES[i]).to_vec()))
     } else {
         let (q, qd) = (SVector::<f64, 7>::from(q), SVector::<f64, 7>::from(qd));
         Ok(evaluate(&arm7, &q, &qd, JOINT_NAMES.to_vec()))
@@ -280,9 +276,9 @@ mod tests {
         assert_eq!(r.joints, ["A1", "A2", "A4", "A5", "A6", "A7"]);
         assert_eq!((r.jacobian_body.len(), r.jacobian_body[0].len()), (6, 6));
         assert_eq!((r.mass_matrix.len(), r.mass_matrix[0].len(), r.gravity.len()), (6, 6, 6));
-        for (i, &fi) in LOCKED_A3_JOINTS.iter().enumerate() {
+        for (i, &fi) in LOCKED_A3_DOFS.iter().enumerate() {
             assert!((r.gravity[i] - full.gravity[fi]).abs() < 1e-9);
-            for (j, &fj) in LOCKED_A3_JOINTS.iter().enumerate() {
+            for (j, &fj) in LOCKED_A3_DOFS.iter().enumerate() {
                 assert!((r.mass_matrix[i][j] - full.mass_matrix[fi][fj]).abs() < 1e-9);
             }
         }

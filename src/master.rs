@@ -227,7 +227,7 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
 fn max_parcel_spin(carry: &[&Sample]) -> f64 {
     let Some(first) = carry.first() else { return 0.0 };
     let reference = first.inputs.parcel_quat;
-    carry.iter().map(|s| controller_fmu::control::controller::spin_about_x(&reference, &s.inputs.parcel_quat).abs()).fold(0.0, f64::max)
+    carry.iter().map(|s| controller_fmu::control::grip::spin_about_x(&reference, &s.inputs.parcel_quat).abs()).fold(0.0, f64::max)
 }
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {

@@ -229,8 +229,8 @@ fn analysis_markdown(f: &Findings) -> String {
             outcome(&far.result),
             outcome(&mid.result),
             Scenario::default().scene.base_half_spacing,
-            controller_fmu::control::controller::JOINT_LIMIT_MARGIN,
-            controller_fmu::control::controller::MIN_SIGMA,
+            controller_fmu::control::plan::JOINT_LIMIT_MARGIN,
+            controller_fmu::control::plan::MIN_SIGMA,
             outcome(&d.result),
         );
     }

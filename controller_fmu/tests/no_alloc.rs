@@ -15,7 +15,6 @@ fn exercise<const N: usize>(arm: &Arm<N>, theta: &SVector<f64, N>) -> f64 {
     let kin = arm.kinematics(theta);
     let state = arm.state(theta);
     let task = state.task_space().expect("regular configuration");
-    let with_payload = state.task_space_with_payload(1.5).expect("regular configuration");
     let c = arm.coriolis_forces(&state, &qd);
     let id = arm.inverse_dynamics(&state, &qd, &tau, arm.gravity_base(), &f_tip);
     let fd = arm.forward_dynamics(&state, &qd, &tau, &f_tip);
@@ -33,9 +32,7 @@ fn exercise<const N: usize>(arm: &Arm<N>, theta: &SVector<f64, N>) -> f64 {
         + task.inertia().sum()
         + task.gravity().sum()
         + task.bias(&c).sum()
-        + with_payload.inertia().sum()
         + state.payload_mass_matrix().sum()
-        + state.payload_gravity_forces().sum()
         + state.solve_mass(&tau).sum()
         + c.sum()
         + id.sum()

@@ -13,8 +13,23 @@
 //! zero (the thesis's joints 1, 4 and 6) makes its `m̂_i` blow up; the least-squares form
 //! `m̂ = Σ φ_i r_i / Σ φ_i²` over the chosen joints weights each joint by how much it sees the
 //! mass, and is offered as the better option.
+//!
+//! This file holds the whole estimator: the payload regressor (also the payload's weight in ĝ,
+//! eq. 3.41), the residual, the gate, the per-joint samples and the filter.
 
+use nalgebra::{Matrix4, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+
+use super::arm_eval::ArmEval;
+use super::hybrid::constraint_body;
+use super::io::Inputs;
+use super::params::Params;
+use super::serde_matrix;
+use super::trajectory::quintic_time_scaling;
+use crate::model::{ChainMode, FULL7_DOFS, LOCKED_A3_DOFS, se3};
+
+/// Height above its rest position at which the parcel counts as lifted off the floor (m).
+pub const LIFT_OFF_HEIGHT: f64 = 0.003;
 
 /// How the per-joint estimates are combined into one sample before filtering.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -99,6 +114,129 @@ pub fn filter_mass(previous: f64, sample: f64, gain: f64) -> f64 {
     previous + gain * (sample - previous)
 }
 
+/// Joint torques per kilogram of parcel carried at the contact: `J_bᵀ [c × f; f]` with
+/// `f = Rᵀ(a − g)` the force per unit mass the fingertip applies to hold and accelerate it
+/// (`accel_minus_gravity` = a − g, world) and `c = r d_b` the contact point in the fingertip
+/// frame (`push` the arm's push direction, `r` the fingertip radius). The thesis's point mass at
+/// the fingertip centre (eqs. 3.36, 3.38) drops the moment `c × f` of the friction force about
+/// the centre (r·m g ≈ 1 N·m for 2.5 kg), which biases m̂ by about 7 %.
+pub fn payload_regressor(
+    jacobian_body: &SMatrix<f64, 6, 7>,
+    pose_world: &Matrix4<f64>,
+    push: &Vector3<f64>,
+    fingertip_radius: f64,
+    accel_minus_gravity: &Vector3<f64>,
+) -> SVector<f64, 7> {
+    let rt = se3::rotation(pose_world).transpose();
+    let f = rt * accel_minus_gravity;
+    let contact = rt * push * fingertip_radius;
+    jacobian_body.transpose() * se3::stack(&contact.cross(&f), &f)
+}
+
+/// What one arm did in the last step, for differencing: its torque, joint velocity and
+/// fingertip velocity (world).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ArmHistory {
+    #[serde(with = "serde_matrix")]
+    pub tau: SVector<f64, 7>,
+    #[serde(with = "serde_matrix")]
+    pub qd: SVector<f64, 7>,
+    #[serde(with = "serde_matrix")]
+    pub tip_velocity: Vector3<f64>,
+}
+
+/// The estimator's state: each arm's filtered estimate of the mass it carries, and what each
+/// arm did in the last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EstimatorState {
+    pub mass_arm: [f64; 2],
+    pub last: [ArmHistory; 2],
+}
+
+/// What the estimator reads of the plan besides the parameters.
+#[derive(Clone, Copy, Debug)]
+pub struct EstimatorContext<'a> {
+    pub params: &'a Params,
+    pub push: &'a [Vector3<f64>; 2],
+    /// Start of the carry (s).
+    pub carry_start: f64,
+}
+
+impl EstimatorState {
+    /// m̂, the sum of both arms' estimates.
+    pub fn mass_estimate(&self) -> f64 {
+        self.mass_arm.iter().sum()
+    }
+
+    /// One step of the estimator during the carry (eqs. 3.38, 3.39/4.1): per arm the residual
+    /// r and regressor φ, the per-joint samples `r_i/φ_i` (returned, NaN where φ_i = 0), and,
+    /// when the gate is open, one filtered sample. `spin_moment` is the moment about the
+    /// grasp axis that the last step asked of both contacts.
+    ///
+    /// The gate: the parcel is clear of the floor (by [`LIFT_OFF_HEIGHT`]), both fingertips push
+    /// at least a quarter of the squeeze mass in newtons, and the carry is not in its last 10 %
+    /// (before touch-down the floor takes over part of the load, which the residual would hold).
+    pub fn update(&mut self, ctx: &EstimatorContext, evals: &[ArmEval; 2], inputs: &Inputs, spin_moment: f64, h: f64) -> [[f64; 7]; 2] {
+        let p = ctx.params;
+        let t_carry = inputs.time - ctx.carry_start;
+        let (s, _, _) = quintic_time_scaling(t_carry, p.trajectory.duration);
+        let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + LIFT_OFF_HEIGHT;
+        let squeezed = inputs.normal_force.iter().all(|&f| f > 0.25 * p.squeeze_mass_kg);
+        let gate = lifted && squeezed && s <= 0.9;
+        // The normal force acts along the face's normal, which turns with the parcel: a parcel
+        // pitched by φ tilts a squeeze N into a vertical N sin φ that is not weight.
+        let [w, x, y, z] = inputs.parcel_quat;
+        let parcel = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+        let mut samples = [[0.0; 7]; 2];
+        for arm in 0..2 {
+            let e = &evals[arm];
+            let last = &self.last[arm];
+            let qdd = (e.qd - last.qd) / h;
+            let rotation = se3::rotation(&e.pose);
+            let a = constraint_body(&rotation, &(parcel * ctx.push[arm]));
+            let f_tip = a * inputs.normal_force[arm];
+            // The tip's wrench on the parcel besides the weight it carries: the push, and the
+            // moment about the grasp axis that the last step asked for.
+            let moment = rotation.transpose() * Vector3::x() * (0.5 * spin_moment);
+            let f_tip = f_tip + se3::stack(&moment, &Vector3::zeros());
+            let residual = last.tau - e.bias_robot - e.jacobian_body.transpose() * f_tip - e.mass_matrix_robot * qdd;
+            // φ = J_vᵀ Rᵀ (a_tip − g): the payload's inertia and weight (eq. 3.38), with the tip's
+            // acceleration differenced from its velocity rather than taken as J_v θ̈, which
+            // drops J̇θ̇ (4 % of m̂ at the 2 s trajectory's turns).
+            let tip_accel = (e.fingertip_velocity() - last.tip_velocity) / h;
+            let regressor = payload_regressor(&e.jacobian_body, &e.pose, &ctx.push[arm], p.fingertip_radius, &(tip_accel - Vector3::from(p.gravity)));
+            let (r, phi): ([f64; 7], [f64; 7]) = (residual.into(), regressor.into());
+            for j in 0..7 {
+                samples[arm][j] = if phi[j] != 0.0 { r[j] / phi[j] } else { f64::NAN };
+            }
+            if !gate {
+                continue;
+            }
+            let sample = match p.chain {
+                ChainMode::LockedA3 => {
+                    let pick = |v: &[f64; 7]| LOCKED_A3_DOFS.map(|k| v[k]);
+                    mass_sample(&p.estimator, &LOCKED_A3_DOFS, &pick(&r), &pick(&phi))
+                }
+                ChainMode::Full7 => mass_sample(&p.estimator, &FULL7_DOFS, &r, &phi),
+            };
+            if let Some(sample) = sample.filter(|m| m.is_finite()) {
+                self.mass_arm[arm] = filter_mass(self.mass_arm[arm], sample, p.estimator.filter_gain);
+            }
+        }
+        samples
+    }
+
+    /// Remember what `arm` did this step, for the next step's differences.
+    pub fn remember(&mut self, arm: usize, tau: Option<SVector<f64, 7>>, eval: &ArmEval) {
+        let last = &mut self.last[arm];
+        if let Some(tau) = tau {
+            last.tau = tau;
+        }
+        last.qd = eval.qd;
+        last.tip_velocity = eval.fingertip_velocity();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,6 +267,40 @@ mod tests {
     fn no_sample_when_no_selected_joint_sees_the_mass() {
         let p = EstimatorParams::default();
         assert_eq!(mass_sample(&p, &DOFS, &[1.0; 6], &[0.0; 6]), None);
+    }
+
+    /// An arm at rest holding 2.5 kg at the contact and pushing 10 N: the residual is exactly
+    /// 2.5 φ at every joint, so every per-joint sample is 2.5 kg, and with the gate open one
+    /// filter step moves the estimate by K·2.5 (eq. 3.39); with the parcel on the floor the
+    /// samples are still reported but the estimate does not move.
+    #[test]
+    fn a_static_payload_gives_its_mass_at_every_joint_and_one_filter_step() {
+        use crate::control::arm_eval::{ArmEval, Payload};
+        use crate::model::{Arm, ChainMode};
+        let params = Params::default();
+        let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
+        let q = SVector::<f64, 7>::from([0.3, 0.8, 0.0, -1.2, 0.1, 0.9, -0.2]);
+        let state = arm.state(&q);
+        let payload = Payload { mass: 0.0, inertia: false, push: Vector3::x(), fingertip_radius: params.fingertip_radius, gravity: Vector3::from(params.gravity) };
+        let e = ArmEval::new(&state, &SVector::zeros(), None, &payload);
+        let push = [Vector3::x(), -Vector3::x()];
+        let phi = payload_regressor(&e.jacobian_body, &e.pose, &push[0], params.fingertip_radius, &-Vector3::from(params.gravity));
+        let f_tip = constraint_body(&se3::rotation(&e.pose), &push[0]) * 10.0;
+        let tau = e.bias_robot + e.jacobian_body.transpose() * f_tip + phi * 2.5;
+        let mut est = EstimatorState { last: [ArmHistory { tau, ..ArmHistory::default() }; 2], ..EstimatorState::default() };
+        let ctx = EstimatorContext { params: &params, push: &[push[0]; 2], carry_start: 0.0 };
+        let lifted = Inputs { time: 0.5, normal_force: [10.0; 2], parcel_position: [0.0, -0.4, 0.2], parcel_quat: [1.0, 0.0, 0.0, 0.0], ..Inputs::default() };
+        let samples = est.update(&ctx, &[e, e], &lifted, 0.0, 1.0 / 240.0);
+        for j in 0..7 {
+            if phi[j].abs() > 1e-9 {
+                assert!((samples[0][j] - 2.5).abs() < 1e-9, "A{}: {}", j + 1, samples[0][j]);
+            }
+        }
+        assert!((est.mass_arm[0] - 0.05 * 2.5).abs() < 1e-12, "{}", est.mass_arm[0]);
+        let on_floor = Inputs { parcel_position: [0.0, -0.4, 0.1], ..lifted };
+        let mut frozen = EstimatorState { last: est.last, ..EstimatorState::default() };
+        frozen.update(&ctx, &[e, e], &on_floor, 0.0, 1.0 / 240.0);
+        assert_eq!(frozen.mass_arm, [0.0; 2]);
     }
 
     #[test]

@@ -4,8 +4,15 @@
 //! Conventions: arm 1 sits at −x and pushes +x, arm 2 sits at +x and pushes −x. The returned
 //! per-arm forces are *magnitudes* of the push along each arm's own pushing direction, so both
 //! are ≥ 0: a fingertip can push but never pull.
+//!
+//! The whole squeeze and push law of one step lives here: the mass the squeeze is sized for,
+//! eq. 3.4 and its torsional and slip extensions, the x loop (eqs. 3.5–3.6), the ramps at
+//! squeeze and release, and the split over the arms (eqs. 3.7–3.8).
 
 use serde::{Deserialize, Serialize};
+
+use super::supervisor::Phase;
+use super::trajectory::{ParcelReference, quintic_time_scaling};
 
 /// Standard gravity used by the force closure law (m/s²).
 pub const STANDARD_GRAVITY: f64 = 9.81;
@@ -144,6 +151,93 @@ pub fn split_push_forces(f_internal: f64, f_external: f64) -> [f64; 2] {
     [half + f_external.max(0.0), half + (-f_external).max(0.0)]
 }
 
+/// The mass used in the squeeze law (eq. 3.4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SqueezeMass {
+    /// A fixed mass, `squeeze_mass_kg` (the thesis: 8 kg, the most the system may lift).
+    #[default]
+    Fixed,
+    /// The estimate times `1 + squeeze_margin`, never below `squeeze_mass_kg` until the
+    /// estimate is trusted (the parcel lifted and the estimator settled).
+    EstimatePlusMargin,
+}
+
+
+/// The squeeze of one step, after the ramps.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Squeeze {
+    /// Internal force f_i (N).
+    pub internal: f64,
+    /// External force along +x, f_e (N).
+    pub external: f64,
+    /// Each arm's push along its own direction (N).
+    pub push: [f64; 2],
+}
+
+/// What this step's squeeze and push are computed from.
+#[derive(Clone, Copy, Debug)]
+pub struct SqueezeDemand {
+    pub phase: Phase,
+    /// Time since the phase began, and its duration (s).
+    pub since: f64,
+    pub phase_duration: f64,
+    /// Eq. 3.4's internal force for the squeeze mass.
+    pub eq34: f64,
+    /// The spin loop's moment demand (N·m) and the slip loop's squeeze floor (N), held from
+    /// lift-off until release.
+    pub moment_demand: f64,
+    pub slip_force: f64,
+    /// The mass the x loop accelerates (kg).
+    pub x_mass: f64,
+    /// Desired and measured parcel x (m) and ẋ (m/s).
+    pub x_desired: f64,
+    pub v_desired: f64,
+    pub x: f64,
+    pub v: f64,
+    /// Desired parcel acceleration along x (m/s²).
+    pub a_desired: f64,
+}
+
+/// The mass eq. 3.4 sizes the squeeze for: the fixed squeeze mass, or with
+/// [`SqueezeMass::EstimatePlusMargin`] during the carry the estimate `m_hat` times `1 + margin`,
+/// not below the fixed mass until the estimate reaches half of it.
+pub fn squeeze_mass(choice: SqueezeMass, fixed: f64, margin: f64, carrying: bool, m_hat: f64) -> f64 {
+    match choice {
+        SqueezeMass::EstimatePlusMargin if carrying && m_hat > 0.0 => (m_hat * (1.0 + margin)).max(fixed.min(m_hat * 2.0)),
+        _ => fixed,
+    }
+}
+
+/// The squeeze and push of one step. The squeeze carries the weight (eq. 3.4), the moment
+/// (its torsional analogue) and what slip asked for, the last two until release; it ramps up
+/// over the first half of the squeeze phase and down over the release; the x loop (eq. 3.6)
+/// runs during the carry; the split keeps either arm from pulling (eqs. 3.7–3.8).
+pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
+    let internal = match d.phase {
+        Phase::Carry | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
+        _ => d.eq34,
+    };
+    let (external, ramp) = match d.phase {
+        Phase::Squeeze => (0.0, smooth_ramp(d.since / (0.5 * d.phase_duration))),
+        Phase::Carry => (external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v), 1.0),
+        Phase::Release => (0.0, 1.0 - smooth_ramp(d.since / d.phase_duration)),
+        _ => (0.0, 0.0),
+    };
+    let (internal, external) = (internal * ramp, external * ramp);
+    Squeeze { internal, external, push: split_push_forces(internal, external) }
+}
+
+/// The parcel reference's x and its rates, for [`SqueezeDemand`].
+pub fn reference_x(r: &ParcelReference) -> (f64, f64, f64) {
+    (r.position[0], r.velocity[0], r.acceleration[0])
+}
+
+/// 0 → 1 over x ∈ [0, 1] with zero slope and curvature at both ends (the quintic).
+fn smooth_ramp(x: f64) -> f64 {
+    quintic_time_scaling(x, 1.0).0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -219,6 +313,42 @@ mod tests {
 
     fn spin_or_slip_free(p: &ForceClosureParams, h: f64) -> (f64, f64) {
         (slip_internal_force(p, 0.0, 150.0, 0.002, 0.5, h), slip_internal_force(p, 0.0, 150.0, 0.02, 0.0, h))
+    }
+
+    /// Half-way through the squeeze's ramp (a quarter of the phase) the squeeze is half of
+    /// eq. 3.4's; during the carry the torsional demand wins when it is the largest, and the x
+    /// loop pushes toward the reference; half-way through the release it is half again.
+    #[test]
+    fn the_squeeze_ramps_takes_the_largest_demand_and_pushes_along_x() {
+        let p = ForceClosureParams::default();
+        let d = SqueezeDemand {
+            phase: Phase::Squeeze,
+            since: 0.25,
+            phase_duration: 1.0,
+            eq34: 150.0,
+            moment_demand: 3.0,
+            slip_force: 0.0,
+            x_mass: 5.0,
+            x_desired: 0.01,
+            v_desired: 0.0,
+            x: 0.0,
+            v: 0.0,
+            a_desired: 0.0,
+        };
+        let s = squeeze_and_push(&p, &d);
+        assert!((s.internal - 75.0).abs() < 1e-12 && s.external == 0.0, "{s:?}");
+        let carry = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, ..d });
+        assert!((carry.internal - torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{carry:?}");
+        assert!((carry.external - 5.0 * 500.0 * 0.01).abs() < 1e-12);
+        assert!((carry.push[0] - carry.push[1] - carry.external).abs() < 1e-12);
+        let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d });
+        assert!((release.internal - 0.5 * torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{release:?}");
+        assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }).push, [0.0; 2]);
+        assert!((squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 7.0) - 9.1).abs() < 1e-12);
+        assert_eq!(squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 6.0), 8.0, "not below the fixed mass");
+        assert_eq!(squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 3.0), 6.0);
+        assert_eq!(squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, false, 6.0), 8.0);
+        assert_eq!(squeeze_mass(SqueezeMass::Fixed, 8.0, 0.3, true, 6.0), 8.0);
     }
 
     #[test]

@@ -19,7 +19,7 @@
 //! `J_b⁻ᵀ M J_b⁻¹`, eq. 3.21) and for the redundant 7-DoF arm alike. With a square `J_b`,
 //! `J_bᵀ η = g` (eq. 3.22), so the η-term is added in joint space as `g` directly.
 
-use nalgebra::{Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Cholesky, Const, Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::model::se3;
@@ -92,9 +92,10 @@ impl Default for HybridGains {
 }
 
 /// Integrator state of one arm's hybrid controller.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct HybridState {
     /// ∫X_e dt over the unconstrained directions (body frame).
+    #[serde(with = "super::serde_matrix")]
     pub pose_integral: Vector6<f64>,
     /// ∫(f_d − f_measured) dt along the push direction (N·s).
     pub force_integral: f64,
@@ -177,24 +178,26 @@ pub fn motion_projection(a: &Vector6<f64>, lambda_inv: &Matrix6<f64>) -> Matrix6
     Matrix6::identity() - (a * li_at.transpose()) / denom
 }
 
-/// One step of the hybrid force/position controller for one arm (eqs. 3.29–3.31).
+/// One step of the hybrid force/position controller for one arm (eqs. 3.29–3.31), with
+/// `mass_factor` the Cholesky factor of `arm.mass_matrix`.
 ///
 /// `posture` is an optional joint-space torque for the null space of `J_b` (only has an effect
 /// when `N > 6`); it is projected with the dynamically consistent null-space projector
 /// `I − J_bᵀ J̄ᵀ`, `J̄ = M⁻¹ J_bᵀ Λ`.
 ///
 /// # Errors
-/// If `M` is not positive definite or `J_b M⁻¹ J_bᵀ` is singular.
+/// If `J_b M⁻¹ J_bᵀ` is singular.
 pub fn hybrid_torques<const N: usize>(
     gains: &HybridGains,
     state: &mut HybridState,
     arm: &ArmDynamics<N>,
+    mass_factor: &Cholesky<f64, Const<N>>,
     target: &HybridTarget,
     posture: Option<&SVector<f64, N>>,
     h: f64,
 ) -> Result<HybridTorques<N>, HybridError> {
     let jb = &arm.jacobian_body;
-    let chol = arm.mass_matrix.cholesky().ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+    let chol = mass_factor;
     let m_inv_jt: SMatrix<f64, N, 6> = chol.solve(&jb.transpose());
     let lambda_inv: Matrix6<f64> = jb * m_inv_jt;
     let lambda = lambda_inv.cholesky().ok_or(HybridError::Singular)?.inverse();

@@ -3,34 +3,12 @@
 use serde::{Deserialize, Serialize};
 
 use super::estimator::EstimatorParams;
-use super::force_closure::{Eq34Form, ForceClosureParams};
+use super::force_closure::{Eq34Form, ForceClosureParams, SqueezeMass};
+pub use crate::model::ChainMode;
 use super::hybrid::HybridGains;
 use super::joint_space::JointGains;
 use super::supervisor::{FailureBounds, Schedule};
 use super::trajectory::TrajectoryParams;
-
-/// Which joints the task-space controller uses.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ChainMode {
-    /// A3 held at 0 by a joint PD: the thesis's 6-DoF arm with a square body Jacobian.
-    #[default]
-    LockedA3,
-    /// All seven joints, with a null-space posture task.
-    Full7,
-}
-
-/// The mass used in the squeeze law (eq. 3.4).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SqueezeMass {
-    /// A fixed mass, `squeeze_mass_kg` (the thesis: 8 kg, the most the system may lift).
-    #[default]
-    Fixed,
-    /// The estimate times `1 + squeeze_margin`, never below `squeeze_mass_kg` until the
-    /// estimate is trusted (the parcel lifted and the estimator settled).
-    EstimatePlusMargin,
-}
 
 /// Parameters of the whole controller.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

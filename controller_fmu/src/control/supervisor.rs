@@ -189,6 +189,47 @@ impl Timeline {
     }
 }
 
+/// The supervisor's state: the phase, the failure if any, and whether the first step has run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SupervisorState {
+    pub phase: Phase,
+    pub failure: Option<Failure>,
+    pub started: bool,
+}
+
+impl SupervisorState {
+    /// End the episode with `why`, unless it already failed.
+    pub fn fail(&mut self, why: Failure) {
+        if self.failure.is_none() {
+            self.failure = Some(why);
+            self.phase = Phase::Failed;
+        }
+    }
+
+    /// The phase the schedule has moved on to, if it has and nothing failed.
+    pub fn phase_change(&self, scheduled: Phase) -> Option<Phase> {
+        (self.failure.is_none() && scheduled != self.phase).then_some(scheduled)
+    }
+}
+
+/// During the carry: the parcel dropped (more than the drop distance below its reference
+/// height `reference_z`) or slipped (by more than the bound) between the fingertips.
+pub fn carry_failure(bounds: &FailureBounds, parcel_z: f64, reference_z: f64, slip: f64) -> Option<Failure> {
+    if parcel_z < reference_z - bounds.drop_distance {
+        Some(Failure::Dropped)
+    } else if slip > bounds.max_slip {
+        Some(Failure::Slipped)
+    } else {
+        None
+    }
+}
+
+/// At the end: the parcel further than the place tolerance from the place position.
+pub fn place_failure(bounds: &FailureBounds, parcel: &[f64; 3], place: &[f64; 3]) -> Option<Failure> {
+    let miss = ((parcel[0] - place[0]).powi(2) + (parcel[1] - place[1]).powi(2) + (parcel[2] - place[2]).powi(2)).sqrt();
+    (miss > bounds.place_tolerance).then_some(Failure::MissedTarget)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -204,6 +245,28 @@ mod tests {
         assert!((since - 0.5).abs() < 1e-12);
         assert_eq!(tl.phase_at(1e9).0, Phase::Done);
         assert!((tl.duration(Phase::Carry) - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_first_failure_sticks_and_stops_the_schedule() {
+        let mut s = SupervisorState::default();
+        assert_eq!(s.phase_change(Phase::Approach), Some(Phase::Approach));
+        assert_eq!(s.phase_change(Phase::PreGrasp), None);
+        s.fail(Failure::Slipped);
+        s.fail(Failure::Dropped);
+        assert_eq!((s.phase, s.failure), (Phase::Failed, Some(Failure::Slipped)));
+        assert_eq!(s.phase_change(Phase::Carry), None);
+    }
+
+    #[test]
+    fn carry_and_place_checks_use_their_bounds() {
+        let b = FailureBounds::default();
+        assert_eq!(carry_failure(&b, 0.21, 0.3, 0.0), Some(Failure::Dropped));
+        assert_eq!(carry_failure(&b, 0.23, 0.3, 0.031), Some(Failure::Slipped));
+        assert_eq!(carry_failure(&b, 0.23, 0.3, 0.029), None);
+        let place = [0.0, 0.4, 0.1];
+        assert_eq!(place_failure(&b, &[0.03, 0.439, 0.1], &place), None);
+        assert_eq!(place_failure(&b, &[0.03, 0.45, 0.1], &place), Some(Failure::MissedTarget));
     }
 
     #[test]

@@ -8,7 +8,7 @@ use super::description::{LOG_CATEGORIES, guid};
 use super::state::{Mode, SavedState};
 use super::types::*;
 use crate::control::{Controller, Params};
-use crate::model::{Arm, ChainMode as ModelChain, DEFAULT_TIP, IIWA14_URDF};
+use crate::model::{Arm, ChainMode, DEFAULT_TIP, IIWA14_URDF};
 use crate::ports::{Access, Causality, PortData, first_non_finite_input, parameter_variable_name, variable};
 
 /// Masks of the modes in which each function may be called (FMI 2.0 CS state machine, as in
@@ -148,7 +148,7 @@ impl Instance {
                 }
             }
         };
-        if let Err(e) = Arm::<7>::from_urdf_str(&instance.urdf, DEFAULT_TIP, ModelChain::Full7) {
+        if let Err(e) = Arm::<7>::from_urdf_str(&instance.urdf, DEFAULT_TIP, ChainMode::Full7) {
             return fail(&instance, format!("the URDF is not a usable iiwa model: {e}"));
         }
         Some(instance)

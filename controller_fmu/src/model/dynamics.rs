@@ -16,7 +16,7 @@ use super::arm::Arm;
 use super::error::SingularError;
 use super::kinematics::Kinematics;
 use super::linalg::Cholesky;
-use super::se3::{ad_mul, ad_transpose_mul, angular, linear, rotation, stack};
+use super::se3::{ad_mul, ad_transpose_mul, angular, linear, stack};
 
 /// The kinematics at θ plus the joint-space dynamics that depend on θ alone: M(θ), g(θ) and a
 /// Cholesky factor of M. Computed by [`Arm::state`]; allocation-free. Pass it to the arm's
@@ -30,7 +30,6 @@ pub struct ModelState<const N: usize> {
     /// Lower Cholesky factor L of M = L Lᵀ.
     mass_factor: Cholesky<N>,
     gravity_forces: SVector<f64, N>,
-    gravity_base: Vector3<f64>,
 }
 
 /// Task-space (end-effector, body-frame) dynamics at one θ: `Λ(θ)` and `η(θ)` (eqs. 3.21–3.22).
@@ -139,32 +138,12 @@ impl<const N: usize> ModelState<N> {
         jv.transpose() * jv
     }
 
-    /// `g₁(θ)` (eqs. 3.38, 3.41): the holding torque of a unit point mass at the tip,
-    /// `−J_vᵀ R_sbᵀ g`, i.e. `∂z_tip/∂θ · 9.81` for gravity `[0, 0, −9.81]`.
-    pub fn payload_gravity_forces(&self) -> SVector<f64, N> {
-        let jv = self.kinematics.jacobian_body.fixed_rows::<3>(3);
-        let g_tip = rotation(&self.kinematics.pose).transpose() * self.gravity_base;
-        -(jv.transpose() * g_tip)
-    }
-
     /// Λ, J̄ᵀ and η of the arm alone (eqs. 3.21–3.22); see [`TaskSpace`].
     ///
     /// # Errors
     /// [`SingularError::Jacobian`] at a singularity (see [`TaskSpace::new`]).
     pub fn task_space(&self) -> Result<TaskSpace<N>, SingularError> {
         TaskSpace::from_mass_factor(&self.kinematics.jacobian_body, &self.mass_factor, &self.gravity_forces)
-    }
-
-    /// Λ̂, J̄ᵀ and η̂ with a point mass `payload_mass` (kg) at the tip: from
-    /// `M̂ = M + m̂ J_bᵀ G_p J_b` (eq. 3.40) and `ĝ = g + m̂ g₁` (eq. 3.41).
-    ///
-    /// # Errors
-    /// [`SingularError::MassMatrix`] if M̂ is not positive definite (a negative mass estimate);
-    /// [`SingularError::Jacobian`] at a singularity.
-    pub fn task_space_with_payload(&self, payload_mass: f64) -> Result<TaskSpace<N>, SingularError> {
-        let m = self.mass_matrix + self.payload_mass_matrix() * payload_mass;
-        let g = self.gravity_forces + self.payload_gravity_forces() * payload_mass;
-        TaskSpace::new(&self.kinematics.jacobian_body, &m, &g)
     }
 }
 
@@ -214,7 +193,6 @@ impl<const N: usize> Arm<N> {
             mass_matrix,
             mass_factor,
             gravity_forces,
-            gravity_base: self.gravity_base,
         }
     }
 
@@ -582,8 +560,13 @@ mod tests {
             let (s, sh) = (arm.state(&theta), heavy.state(&theta));
             let dm = sh.mass_matrix() - s.mass_matrix();
             assert!((dm - s.payload_mass_matrix() * 2.0).amax() < 1e-12);
+            // The estimator's regressor with no lever (the contact at the centre) and the tip at
+            // rest is the weight of a unit point mass there: g₁ of eqs. 3.38 and 3.41.
+            let kin = s.kinematics();
+            let g = Vector3::new(0.0, 0.0, 9.81);
+            let g1 = crate::control::estimator::payload_regressor(kin.jacobian_body(), kin.pose_world(), &Vector3::x(), 0.0, &g);
             let dg = sh.gravity_forces() - s.gravity_forces();
-            assert!((dg - s.payload_gravity_forces() * 2.0).amax() < 1e-11);
+            assert!((dg - g1 * 2.0).amax() < 1e-11);
             // g₁ = 9.81 ∂z_tip/∂θ.
             let fd = SVector::<f64, 7>::from_fn(|j, _| {
                 let mut plus = theta;
@@ -592,11 +575,7 @@ mod tests {
                 minus[j] -= h;
                 9.81 * (arm.forward_kinematics(&plus)[(2, 3)] - arm.forward_kinematics(&minus)[(2, 3)]) / (2.0 * h)
             });
-            assert!((s.payload_gravity_forces() - fd).amax() < 1e-7);
-            // Λ̂ and η̂ of the estimate equal those of the heavier arm.
-            let (est, truth) = (s.task_space_with_payload(2.0).expect("regular"), sh.task_space().expect("regular"));
-            assert!(rel_err(est.inertia(), truth.inertia()) < 1e-8);
-            assert!(rel_err(est.gravity(), truth.gravity()) < 1e-8);
+            assert!((g1 - fd).amax() < 1e-7);
         }
     }
 

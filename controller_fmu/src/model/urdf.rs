@@ -29,16 +29,24 @@ use super::se3::{adjoint, rotation, rpy_to_rotation, stack, trans_inv, transform
 /// The tip link used unless another is named: the fingertip sphere's centre.
 pub const DEFAULT_TIP: &str = "fingertip";
 
-/// Which of the chain's revolute joints move.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+/// Which of the chain's revolute joints move: for the model, the joints of the chain; for the
+/// controller, the joints of its task-space law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ChainMode {
-    /// Every revolute joint moves (seven for the iiwa: `Arm<7>`).
-    #[default]
-    Full7,
     /// Joint A3 (index 2) is held at θ₃ = 0 and its link welded to link 2: the thesis's 6-DoF arm
     /// with a square body Jacobian (`Arm<6>`).
+    #[default]
     LockedA3,
+    /// Every revolute joint moves (seven for the iiwa: `Arm<7>`), with a null-space posture task
+    /// in the controller.
+    Full7,
 }
+
+/// The joints that move with A3 held: A1, A2, A4, A5, A6, A7 as indices into A1…A7.
+pub const LOCKED_A3_DOFS: [usize; 6] = [0, 1, 3, 4, 5, 6];
+/// All seven joints, A1…A7.
+pub const FULL7_DOFS: [usize; 7] = [0, 1, 2, 3, 4, 5, 6];
 
 impl ChainMode {
     /// The 0-based indices, among the chain's revolute joints, held at θ = 0.
@@ -46,6 +54,14 @@ impl ChainMode {
         match self {
             ChainMode::Full7 => &[],
             ChainMode::LockedA3 => &[2],
+        }
+    }
+
+    /// The indices of the joints that move, among A1…A7.
+    pub const fn dofs(self) -> &'static [usize] {
+        match self {
+            ChainMode::Full7 => &FULL7_DOFS,
+            ChainMode::LockedA3 => &LOCKED_A3_DOFS,
         }
     }
 }

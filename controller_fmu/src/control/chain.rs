@@ -1,0 +1,120 @@
+//! Joint torques of one arm from its target: joint space (the move to the pre-grasp, §4.1),
+//! task space (the hybrid law of [`hybrid`](super::hybrid) on the chain's joints: the thesis's
+//! six with A3 held, or all seven with a posture task in the null space), or hold (gravity
+//! compensation and damping, after a failure).
+
+use nalgebra::{SVector, Vector6};
+
+use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min};
+use super::hybrid::{HybridError, HybridState, HybridTarget, hybrid_torques};
+use super::joint_space::{computed_torque, joint_reference};
+use super::params::Params;
+use crate::model::{ChainMode, FULL7_DOFS, LOCKED_A3_DOFS};
+
+/// Index of A3.
+const A3: usize = 2;
+
+/// One arm's torques, split as in thesis §4.2.4, and what the task-space law reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ArmTorques {
+    pub feedforward: SVector<f64, 7>,
+    pub feedback: SVector<f64, 7>,
+    /// The pose error X_e `[ω; v]` and the task Jacobian's smallest singular value, in task
+    /// space only.
+    pub pose_error: Option<Vector6<f64>>,
+    pub sigma_min: Option<f64>,
+}
+
+impl ArmTorques {
+    fn joint_space((feedforward, feedback): (SVector<f64, 7>, SVector<f64, 7>)) -> Self {
+        Self { feedforward, feedback, pose_error: None, sigma_min: None }
+    }
+}
+
+/// The quintic joint-space move from `start` to `goal` over `duration`, at `since` into it:
+/// computed-torque PD with the model of `eval`.
+pub fn joint_space_torques(params: &Params, eval: &ArmEval, start: &SVector<f64, 7>, goal: &SVector<f64, 7>, since: f64, duration: f64) -> ArmTorques {
+    let reference = joint_reference(start, goal, since, duration);
+    ArmTorques::joint_space(computed_torque(&params.joint, &eval.mass_matrix, &eval.bias, &eval.q, &eval.qd, &reference))
+}
+
+/// Gravity compensation and joint damping: what a failed episode holds the arms with.
+pub fn hold_torques(params: &Params, eval: &ArmEval) -> ArmTorques {
+    ArmTorques::joint_space((eval.bias, -(eval.mass_matrix * eval.qd) * params.joint.kd))
+}
+
+/// The hybrid force/position law (eqs. 3.29–3.31) toward `target` on the chain of
+/// `params.chain`, one Cholesky factor of the chain's M̂ for both the law and the A3
+/// coupling. `posture` is the 7-DoF chain's null-space goal.
+///
+/// # Errors
+/// If M̂ is not positive definite or the arm is singular.
+pub fn task_space_torques(params: &Params, state: &mut HybridState, eval: &ArmEval, target: &HybridTarget, posture: &SVector<f64, 7>, h: f64) -> Result<ArmTorques, HybridError> {
+    let gains = &params.hybrid;
+    let j = params.joint;
+    match params.chain {
+        ChainMode::LockedA3 => {
+            let dynamics = eval.select(&LOCKED_A3_DOFS);
+            let factor = dynamics.mass_matrix.cholesky().ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+            let r = hybrid_torques(gains, state, &dynamics, &factor, target, None, h)?;
+            let (mut ff, mut fb) = scatter_torques(&r, &LOCKED_A3_DOFS);
+            // A3 held at 0: its torque carries the reaction of the other joints' commanded
+            // accelerations, M_3j θ̈_j with θ̈ = M₆⁻¹(τ₆ − b₆), so that A3 does not move even
+            // above the PD's bandwidth (a PD alone lets the arm's effective inertia drop by the
+            // A3 coupling, and the 240 Hz loop then rings), plus a PD on its residual angle.
+            let qdd = scatter(&factor.solve(&(r.total - dynamics.bias)), &LOCKED_A3_DOFS);
+            ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd)[0];
+            fb[A3] = eval.mass_matrix[(A3, A3)] * (-j.kp * eval.q[A3] - j.kd * eval.qd[A3]);
+            Ok(ArmTorques { feedforward: ff, feedback: fb, pose_error: Some(r.pose_error), sigma_min: Some(sigma_min(&dynamics.jacobian_body)) })
+        }
+        ChainMode::Full7 => {
+            let dynamics = eval.select(&FULL7_DOFS);
+            let factor = dynamics.mass_matrix.cholesky().ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+            let posture_torque = eval.mass_matrix * ((posture - eval.q) * j.kp - eval.qd * j.kd);
+            let r = hybrid_torques(gains, state, &dynamics, &factor, target, Some(&posture_torque), h)?;
+            let (ff, _) = scatter_torques(&r, &FULL7_DOFS);
+            Ok(ArmTorques { feedforward: ff, feedback: r.total - ff, pose_error: Some(r.pose_error), sigma_min: Some(sigma_min(&dynamics.jacobian_body)) })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::arm_eval::Payload;
+    use crate::model::Arm;
+    use nalgebra::Vector3;
+
+    fn eval_at(q: [f64; 7], qd: [f64; 7]) -> ArmEval {
+        let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
+        let state = arm.state(&SVector::from(q));
+        let payload = Payload { mass: 0.0, inertia: false, push: Vector3::x(), fingertip_radius: 0.04, gravity: Vector3::new(0.0, 0.0, -9.81) };
+        ArmEval::new(&state, &SVector::from(qd), None, &payload)
+    }
+
+    #[test]
+    fn holding_is_gravity_compensation_plus_damping() {
+        let e = eval_at([0.2, 0.7, 0.0, -1.3, 0.0, 1.0, 0.0], [0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let t = hold_torques(&Params::default(), &e);
+        assert_eq!(t.feedforward, e.bias);
+        assert_eq!(t.feedback, -(e.mass_matrix * e.qd) * Params::default().joint.kd);
+        assert!(t.pose_error.is_none() && t.sigma_min.is_none());
+    }
+
+    /// At the target, at rest and with no push, the task-space law is the model's bias and
+    /// nothing else, on both chains; A3 gets the bias plus nothing for a zero acceleration.
+    #[test]
+    fn at_the_target_at_rest_the_task_space_torque_is_the_bias() {
+        let q = [0.2, 0.7, 0.0, -1.3, 0.0, 1.0, 0.0];
+        let e = eval_at(q, [0.0; 7]);
+        let target = HybridTarget { pose: e.pose, twist: Vector6::zeros(), twist_rate: Vector6::zeros(), push_direction: None, force: 0.0, measured_force: 0.0, moment: Vector3::zeros() };
+        for chain in [ChainMode::LockedA3, ChainMode::Full7] {
+            let p = Params { chain, ..Params::default() };
+            let mut state = HybridState::default();
+            let t = task_space_torques(&p, &mut state, &e, &target, &SVector::from(q), 1.0 / 240.0).unwrap();
+            assert!((t.feedforward + t.feedback - e.bias).amax() < 1e-9, "{chain:?}: {:?}", t.feedforward + t.feedback - e.bias);
+            assert!(t.pose_error.unwrap().amax() < 1e-12);
+            assert!(t.sigma_min.unwrap() > 0.03);
+        }
+    }
+}

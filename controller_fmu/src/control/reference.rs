@@ -1,0 +1,191 @@
+//! Where the parcel and each fingertip should be: the parcel's reference in each phase, and
+//! each arm's task-space target (pose, twist, push force and moment) built from it.
+
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use super::hybrid::HybridTarget;
+use super::plan::Plan;
+use super::serde_matrix;
+use super::supervisor::Phase;
+use super::trajectory::{ParcelReference, quintic_time_scaling};
+use crate::model::se3;
+
+/// The desired parcel position, velocity and acceleration at time `t` in `phase`: the carry's
+/// path, and the pick or the place at rest before and after it.
+pub fn parcel_reference(plan: &Plan, phase: Phase, t: f64) -> ParcelReference {
+    let traj = &plan.params.trajectory;
+    match phase {
+        Phase::Carry => traj.reference(t - plan.timeline.start(Phase::Carry)),
+        Phase::Release | Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
+        _ => ParcelReference { position: traj.pick, ..Default::default() },
+    }
+}
+
+/// One arm's task-space segment: where it started, and from lift-off on, where the fingertip
+/// holds the parcel and with which orientation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ArmSegment {
+    /// Fingertip pose at the start of the current phase.
+    #[serde(with = "serde_matrix")]
+    pub start: Matrix4<f64>,
+    /// Fingertip centre relative to its nominal place on the parcel's face, captured at lift-off
+    /// (the x part is unused: x is force-controlled).
+    #[serde(with = "serde_matrix")]
+    pub carry_offset: Vector3<f64>,
+    /// Desired tool rotation from lift-off to release.
+    #[serde(with = "serde_matrix")]
+    pub carry_rotation: Matrix3<f64>,
+}
+
+impl ArmSegment {
+    /// Start phase `next` with the fingertip at `pose`.
+    pub fn enter(&mut self, plan: &Plan, arm: usize, next: Phase, pose: &Matrix4<f64>) {
+        self.start = *pose;
+        if next == Phase::Carry {
+            let nominal = plan.nominal_grasp_position(arm);
+            self.carry_offset = se3::translation(pose) - nominal;
+            self.carry_rotation = plan.tool_rotation(arm, &nominal, plan.tool_pitch[arm]);
+        }
+    }
+}
+
+/// The contact one arm is asked for: its push (N), the normal force it measures (N) and the
+/// moment about the grasp axis it exerts (N·m, world x).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Contact {
+    pub push: f64,
+    pub measured: f64,
+    pub spin_moment: f64,
+}
+
+/// A phase and the time since it began (s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhaseTime {
+    pub phase: Phase,
+    pub since: f64,
+}
+
+/// The task-space target of `arm` at `at`, or `None` for joint-space control, with the
+/// fingertip at `pose` now.
+pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, reference: &ParcelReference, contact: &Contact, pose: &Matrix4<f64>) -> Option<HybridTarget> {
+    let PhaseTime { phase, since } = at;
+    let p = &plan.params;
+    let (sched, traj) = (&p.schedule, &p.trajectory);
+    let pitch = plan.tool_pitch[arm];
+    // Away from the placed parcel, translation only: the tool keeps its orientation.
+    let retreat = |duration: f64| {
+        let start = segment.start;
+        let mut goal = plan.fingertip_target(arm, traj.place, sched.clearance, pitch);
+        goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(&start));
+        goal[(1, 3)] = start[(1, 3)];
+        goal[(2, 3)] = start[(2, 3)];
+        Some(straight_line_target(&start, &goal, since, duration))
+    };
+    let duration = plan.timeline.duration(phase);
+    match phase {
+        Phase::PreGrasp => None,
+        Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, traj.pick, sched.contact_gap, pitch), since, duration)),
+        Phase::Retreat => retreat(duration),
+        Phase::Done => retreat(0.0),
+        Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
+            let push = plan.push[arm];
+            // The nominal fingertip centre: the parcel reference, offset to its face.
+            let half = 0.5 * p.parcel_size[0] + p.fingertip_radius;
+            let (mut position, mut velocity, mut acceleration) = match phase {
+                Phase::Carry => (
+                    Vector3::from(reference.position) - push * half + segment.carry_offset,
+                    Vector3::from(reference.velocity),
+                    Vector3::from(reference.acceleration),
+                ),
+                _ => (se3::translation(&segment.start), Vector3::zeros(), Vector3::zeros()),
+            };
+            // The tool keeps one orientation from squeeze to release: any turn of the sphere
+            // would roll it over the face and walk the contact point off the parcel's centre
+            // line (a lever for gravity about the contact axis), or spin the parcel.
+            let rotation = match phase {
+                Phase::Squeeze => plan.tool_rotation(arm, &position, pitch),
+                _ => segment.carry_rotation,
+            };
+            // Along the push the position is force-controlled: desire where the tip is.
+            position.x = pose[(0, 3)];
+            velocity.x = 0.0;
+            acceleration.x = 0.0;
+            let (twist, twist_rate) = desired_body_twist(&rotation, &velocity, &acceleration);
+            Some(HybridTarget {
+                pose: se3::transform(&rotation, &position),
+                twist,
+                twist_rate,
+                push_direction: Some(push),
+                force: contact.push,
+                measured_force: contact.measured,
+                // About the grasp axis (world x), in the fingertip's frame.
+                moment: se3::rotation(pose).transpose() * Vector3::x() * contact.spin_moment,
+            })
+        }
+    }
+}
+
+/// Body twist and its rate of a frame with constant rotation `r` moving at world velocity `v`
+/// and acceleration `a`: `V = [0; Rᵀv]`, `V̇ = [0; Rᵀa]`.
+fn desired_body_twist(r: &Matrix3<f64>, v: &Vector3<f64>, a: &Vector3<f64>) -> (Vector6<f64>, Vector6<f64>) {
+    let rt = r.transpose();
+    (se3::stack(&Vector3::zeros(), &(rt * v)), se3::stack(&Vector3::zeros(), &(rt * a)))
+}
+
+/// Quintic straight-line motion of the fingertip position from `start` to `goal` (orientation
+/// of `goal` throughout), at time `t` of `duration`.
+pub fn straight_line_target(start: &Matrix4<f64>, goal: &Matrix4<f64>, t: f64, duration: f64) -> HybridTarget {
+    let (s, ds, dds) = if duration > 0.0 { quintic_time_scaling(t, duration) } else { (1.0, 0.0, 0.0) };
+    let p0 = se3::translation(start);
+    let p1 = se3::translation(goal);
+    let delta = p1 - p0;
+    let rotation = se3::rotation(goal);
+    let pose = se3::transform(&rotation, &(p0 + delta * s));
+    let r_t = rotation.transpose();
+    let mut twist = Vector6::zeros();
+    let mut twist_rate = Vector6::zeros();
+    twist.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * ds));
+    twist_rate.fixed_rows_mut::<3>(3).copy_from(&(r_t * delta * dds));
+    HybridTarget { pose, twist, twist_rate, push_direction: None, force: 0.0, measured_force: 0.0, moment: Vector3::zeros() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Params;
+
+    #[test]
+    fn a_straight_line_runs_from_start_to_goal_at_rest_at_both_ends() {
+        let start = se3::transform(&Matrix3::identity(), &Vector3::new(0.1, 0.2, 0.3));
+        let goal = se3::transform(&Matrix3::identity(), &Vector3::new(0.1, 0.2, 0.5));
+        let at = |t| straight_line_target(&start, &goal, t, 2.0);
+        assert_eq!(se3::translation(&at(0.0).pose), Vector3::new(0.1, 0.2, 0.3));
+        assert_eq!(se3::translation(&at(2.0).pose), Vector3::new(0.1, 0.2, 0.5));
+        assert_eq!(at(0.0).twist, Vector6::zeros());
+        // Mid-way the quintic's speed peaks at 1.875 Δ/T.
+        assert!((at(1.0).twist[5] - 1.875 * 0.2 / 2.0).abs() < 1e-12);
+        assert!(at(1.0).push_direction.is_none());
+    }
+
+    /// During the carry, the target follows the parcel reference offset to the face, keeps
+    /// the lift-off rotation, leaves x to the force loop and pushes along the arm's direction.
+    #[test]
+    fn the_carry_target_follows_the_parcel_and_leaves_x_to_the_force() {
+        let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
+        let pose = plan.fingertip_target(0, plan.params.trajectory.pick, 0.0, plan.tool_pitch[0]);
+        let mut segment = ArmSegment::default();
+        segment.enter(&plan, 0, Phase::Carry, &pose);
+        assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
+        let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
+        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0 };
+        let at = |phase| PhaseTime { phase, since: 1.0 };
+        let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &contact, &pose).unwrap();
+        let p = se3::translation(&t.pose);
+        assert_eq!(p.x, pose[(0, 3)], "x is force-controlled: the target is where the tip is");
+        assert!((p.y - 0.0).abs() < 1e-12 && (p.z - 0.3).abs() < 1e-12, "{p:?}");
+        assert_eq!(se3::rotation(&t.pose), segment.carry_rotation);
+        assert_eq!((t.force, t.measured_force, t.push_direction), (70.0, 65.0, Some(Vector3::x())));
+        assert!(arm_target(&plan, 0, &segment, at(Phase::PreGrasp), &reference, &contact, &pose).is_none());
+    }
+}
