@@ -39,15 +39,11 @@
 
 use std::fmt::Write as _;
 
-use plant_api::{N_ARMS, SceneError, SceneSpec};
+use plant_api::robot::root_link;
+use plant_api::{N_ARMS, SceneSpec};
 
-/// Path of the arm URDF this module reads (also compiled in as [`IIWA14_URDF`]).
-pub const IIWA14_URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf");
-/// The arm URDF, compiled in.
-pub const IIWA14_URDF: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf"));
+pub use plant_api::robot::{FINGERTIP_LINK, IIWA14_URDF, IIWA14_URDF_PATH, arm_urdf};
 
-/// Name of the URDF link whose collision sphere is the fingertip.
-pub const FINGERTIP_LINK: &str = "fingertip";
 /// Name prefixes of the two arms' elements (`arm1_iiwa_joint_1`, `arm2_fingertip`, …).
 pub const ARM_PREFIXES: [&str; N_ARMS] = ["arm1_", "arm2_"];
 /// Name of the parcel's body and box geom.
@@ -65,18 +61,7 @@ pub const BIT_LINK: u32 = 4;
 pub const BIT_FINGERTIP: u32 = 8;
 
 /// Why no MJCF could be generated.
-#[derive(Debug, thiserror::Error)]
-pub enum MjcfError {
-    /// The scene does not validate.
-    #[error(transparent)]
-    Scene(#[from] SceneError),
-    /// The URDF could not be parsed.
-    #[error("URDF: {0}")]
-    Urdf(String),
-    /// The URDF uses something this generator does not translate.
-    #[error("URDF not supported: {0}")]
-    Unsupported(String),
-}
+pub type MjcfError = plant_api::robot::RobotError;
 
 /// Capsule radius of the link at depth `depth` in the chain (0 = base), m: 0.06 at the base,
 /// decreasing linearly to 0.04 at link 7 and staying there.
@@ -114,15 +99,6 @@ pub fn rpy_to_matrix(rpy: [f64; 3]) -> [[f64; 3]; 3] {
         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
         [-sp, cp * sr, cp * cr],
     ]
-}
-
-/// Parses the compiled-in arm URDF.
-///
-/// # Errors
-/// [`MjcfError::Urdf`] if it does not parse (cannot happen for the shipped file, which the
-/// tests load).
-pub fn arm_urdf() -> Result<urdf_rs::Robot, MjcfError> {
-    urdf_rs::read_from_string(IIWA14_URDF).map_err(|e| MjcfError::Urdf(e.to_string()))
 }
 
 /// MJCF of the full scene: floor, both arms, the parcel, contact pairs, 14 motors and a
@@ -302,14 +278,6 @@ fn motors(x: &mut Xml, robot: &urdf_rs::Robot, prefix: &str) -> Result<(), MjcfE
         );
     }
     Ok(())
-}
-
-fn root_link(robot: &urdf_rs::Robot) -> Result<&str, MjcfError> {
-    let mut roots = robot.links.iter().filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name));
-    match (roots.next(), roots.next()) {
-        (Some(root), None) => Ok(&root.name),
-        _ => Err(MjcfError::Unsupported("the URDF must have exactly one root link".into())),
-    }
 }
 
 /// Emits one arm's body tree.

@@ -1,6 +1,7 @@
 //! [`MujocoPlant`]: the [`Plant`] on MuJoCo.
 
 use mujoco_rs::prelude::*;
+use plant_api::robot::TorqueLatch;
 use plant_api::{Actuation, N_ARMS, N_JOINTS, Plant, PlantError, SceneSpec, Sensors, substeps};
 
 use crate::mjcf::{self, ARM_PREFIXES, PARCEL};
@@ -94,10 +95,7 @@ pub struct MujocoPlant {
     xml: String,
     data: PlantData,
     idx: SceneIndices,
-    /// First non-finite joint of the last `apply`, if any.
-    bad_torque: Option<(usize, usize)>,
-    applied: [[f64; N_JOINTS]; N_ARMS],
-    clipped: [[bool; N_JOINTS]; N_ARMS],
+    torques: TorqueLatch,
     /// Set when the simulation diverged; cleared by `reset`.
     diverged: Option<String>,
     /// Hash of `xml`, to match snapshots to scenes.
@@ -145,9 +143,7 @@ impl MujocoPlant {
             xml,
             data,
             idx,
-            bad_torque: None,
-            applied: [[0.0; N_JOINTS]; N_ARMS],
-            clipped: [[false; N_JOINTS]; N_ARMS],
+            torques: TorqueLatch::default(),
             diverged: None,
         };
         plant.restart();
@@ -216,8 +212,8 @@ impl MujocoPlant {
     pub fn snapshot(&self) -> PlantSnapshot {
         PlantSnapshot {
             state: self.data.state(SNAPSHOT_STATE),
-            applied: self.applied,
-            clipped: self.clipped,
+            applied: *self.torques.applied(),
+            clipped: *self.torques.clipped(),
             scene_hash: self.scene_hash,
         }
     }
@@ -232,9 +228,7 @@ impl MujocoPlant {
             return Err(PlantError::Backend("snapshot belongs to a different scene".into()));
         }
         self.data.set_state(&snap.state, SNAPSHOT_STATE).map_err(|e| PlantError::Backend(e.to_string()))?;
-        self.applied = snap.applied;
-        self.clipped = snap.clipped;
-        self.bad_torque = None;
+        self.torques.restore(snap.applied, snap.clipped);
         self.diverged = None;
         self.data.forward();
         Ok(())
@@ -294,9 +288,7 @@ impl MujocoPlant {
     /// Resets the data to the start keyframe and recomputes everything derived.
     fn restart(&mut self) {
         self.data.reset_keyframe(0).expect("generated scene has a start keyframe");
-        self.bad_torque = None;
-        self.applied = [[0.0; N_JOINTS]; N_ARMS];
-        self.clipped = [[false; N_JOINTS]; N_ARMS];
+        self.torques = TorqueLatch::default();
         self.diverged = None;
         self.data.forward();
     }
@@ -325,10 +317,7 @@ fn quat_to_matrix([w, x, y, z]: [f64; 4]) -> [[f64; 3]; 3] {
 }
 
 fn scene_xml_for(spec: &SceneSpec) -> Result<String, PlantError> {
-    mjcf::scene_mjcf(spec).map_err(|e| match e {
-        mjcf::MjcfError::Scene(s) => PlantError::Scene(s),
-        other => PlantError::Backend(other.to_string()),
-    })
+    mjcf::scene_mjcf(spec).map_err(PlantError::from)
 }
 
 impl Plant for MujocoPlant {
@@ -365,31 +354,22 @@ impl Plant for MujocoPlant {
     }
 
     fn apply(&mut self, act: &Actuation) {
-        self.bad_torque = act.first_non_finite();
-        if self.bad_torque.is_some() {
+        let arms = &self.idx.arms;
+        self.torques.command(act, |arm, j| (arms[arm].ctrlrange[j][0], arms[arm].ctrlrange[j][1]));
+        if self.torques.check().is_err() {
             return; // keep the previous torques; `step` refuses until a finite apply
-        }
-        for (arm, tau) in act.tau.iter().enumerate() {
-            let a = &self.idx.arms[arm];
-            for (j, (&t, &[lo, hi])) in tau.iter().zip(&a.ctrlrange).enumerate() {
-                let clamped = t.clamp(lo, hi);
-                self.clipped[arm][j] = clamped != t;
-                self.applied[arm][j] = clamped;
-            }
         }
         let ctrl = self.data.ctrl_mut();
         for (arm, a) in self.idx.arms.iter().enumerate() {
             for j in 0..N_JOINTS {
-                ctrl[a.ctrl[j]] = self.applied[arm][j];
+                ctrl[a.ctrl[j]] = self.torques.applied()[arm][j];
             }
         }
     }
 
     fn step(&mut self, h: f64) -> Result<(), PlantError> {
         let n = substeps(h, self.spec.timestep)?;
-        if let Some((arm, joint)) = self.bad_torque {
-            return Err(PlantError::NonFiniteTorque { arm, joint });
-        }
+        self.torques.check()?;
         let time = self.data.time();
         if let Some(what) = self.diverged.clone().or_else(|| self.non_finite_state()) {
             return Err(PlantError::NonFiniteState { time, what });
@@ -427,8 +407,8 @@ impl Plant for MujocoPlant {
             parcel_position: [qpos[pq], qpos[pq + 1], qpos[pq + 2]],
             parcel_quat: [qpos[pq + 3], qpos[pq + 4], qpos[pq + 5], qpos[pq + 6]],
             parcel_twist: [w[0], w[1], w[2], qvel[pd], qvel[pd + 1], qvel[pd + 2]],
-            tau_applied: self.applied,
-            tau_clipped: self.clipped,
+            tau_applied: *self.torques.applied(),
+            tau_clipped: *self.torques.clipped(),
             parcel_link_contacts: self.parcel_link_contacts(),
         }
     }

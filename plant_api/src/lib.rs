@@ -1,8 +1,8 @@
 //! The plant interface of parcel-lift: what a physics plant is told ([`SceneSpec`],
 //! [`Actuation`]), what it reports ([`Sensors`]) and how it is driven ([`Plant`]).
 //!
-//! This crate knows nothing of any physics engine; `mujoco_plant` implements [`Plant`] on
-//! MuJoCo, and the rapier plant will implement it too.
+//! This crate knows nothing of any physics engine; `mujoco_plant` and `rapier_plant` implement
+//! [`Plant`], and [`robot`] holds what they share of the arm (URDF, names, torque latch).
 //!
 //! # Conventions
 //! * World frame: x is the pushing axis (arm 1 sits at −x and pushes +x, arm 2 at +x pushes
@@ -13,6 +13,8 @@
 //!   point and frame.
 
 use serde::{Deserialize, Serialize};
+
+pub mod robot;
 
 /// Number of joints of one arm.
 pub const N_JOINTS: usize = 7;

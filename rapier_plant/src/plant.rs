@@ -1,9 +1,10 @@
 //! [`RapierPlant`]: the [`Plant`] on rapier.
 
+use plant_api::robot::TorqueLatch;
 use plant_api::{Actuation, N_ARMS, N_JOINTS, Plant, PlantError, SceneSpec, Sensors, substeps};
 use rapier3d_f64::prelude::*;
 
-use crate::scene::{self, BuildError, World};
+use crate::scene::{self, World};
 
 /// Solver settings of the rapier plant (everything not in the [`SceneSpec`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,9 +53,7 @@ pub struct RapierPlant {
     soft_bodies: SoftBodySet,
     ccd: CCDSolver,
     time: f64,
-    bad_torque: Option<(usize, usize)>,
-    applied: [[f64; N_JOINTS]; N_ARMS],
-    clipped: [[bool; N_JOINTS]; N_ARMS],
+    torques: TorqueLatch,
     diverged: Option<String>,
     /// (multibody index, assembly id of each joint) per arm.
     dofs: [(MultibodyIndex, [usize; N_JOINTS]); N_ARMS],
@@ -65,13 +64,6 @@ pub struct RapierPlant {
 impl std::fmt::Debug for RapierPlant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RapierPlant").field("spec", &self.spec).field("settings", &self.settings).field("time", &self.time).finish_non_exhaustive()
-    }
-}
-
-fn backend(e: BuildError) -> PlantError {
-    match e {
-        BuildError::Scene(s) => PlantError::Scene(s),
-        other => PlantError::Backend(other.to_string()),
     }
 }
 
@@ -97,7 +89,7 @@ impl RapierPlant {
         {
             return Err(PlantError::Backend(format!("invalid rapier solver settings {settings:?}")));
         }
-        let mut world = scene::build(spec).map_err(backend)?;
+        let mut world = scene::build(spec).map_err(PlantError::from)?;
         let spin = std::array::from_fn(|a| {
             let tip_body = world.colliders[world.arms[a].fingertip].parent().expect("attached");
             // All axes free, one motor about x (set to the contact normal each substep); contacts
@@ -124,9 +116,7 @@ impl RapierPlant {
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
             time: 0.0,
-            bad_torque: None,
-            applied: [[0.0; N_JOINTS]; N_ARMS],
-            clipped: [[false; N_JOINTS]; N_ARMS],
+            torques: TorqueLatch::default(),
             diverged: None,
         };
         plant.params.dt = spec.timestep;
@@ -231,7 +221,7 @@ impl RapierPlant {
         for (a, arm) in self.world.arms.iter().enumerate() {
             for (k, j) in arm.joints.iter().enumerate() {
                 let axis = bodies[j.child].rotation() * j.axis_local;
-                let t = self.applied[a][k] * axis;
+                let t = self.torques.applied()[a][k] * axis;
                 bodies[j.child].add_torque(t, true);
                 bodies[j.parent].add_torque(-t, true);
             }
@@ -374,25 +364,14 @@ impl Plant for RapierPlant {
     }
 
     fn apply(&mut self, act: &Actuation) {
-        self.bad_torque = act.first_non_finite();
-        if self.bad_torque.is_some() {
-            return; // keep the previous torques; `step` refuses until a finite apply
-        }
-        for (arm, tau) in act.tau.iter().enumerate() {
-            for (j, &t) in tau.iter().enumerate() {
-                let lim = self.world.arms[arm].joints[j].effort;
-                let clamped = t.clamp(-lim, lim);
-                self.clipped[arm][j] = clamped != t;
-                self.applied[arm][j] = clamped;
-            }
-        }
+        let arms = &self.world.arms;
+        // A non-finite command keeps the previous torques; `step` refuses until a finite one.
+        self.torques.command(act, |arm, j| (-arms[arm].joints[j].effort, arms[arm].joints[j].effort));
     }
 
     fn step(&mut self, h: f64) -> Result<(), PlantError> {
         let n = substeps(h, self.spec.timestep)?;
-        if let Some((arm, joint)) = self.bad_torque {
-            return Err(PlantError::NonFiniteTorque { arm, joint });
-        }
+        self.torques.check()?;
         if let Some(what) = self.diverged.clone().or_else(|| self.non_finite_state()) {
             return Err(PlantError::NonFiniteState { time: self.time, what });
         }
@@ -437,8 +416,8 @@ impl Plant for RapierPlant {
             parcel_position: p.to_array(),
             parcel_quat: [r.w, r.x, r.y, r.z],
             parcel_twist: [w.x, w.y, w.z, v.x, v.y, v.z],
-            tau_applied: self.applied,
-            tau_clipped: self.clipped,
+            tau_applied: *self.torques.applied(),
+            tau_clipped: *self.torques.clipped(),
             parcel_link_contacts: self.parcel_link_contacts(),
         }
     }

@@ -28,15 +28,11 @@
 //! contact has no torsional (spin) or rolling friction: [`SceneSpec::torsional_friction`] and
 //! [`SceneSpec::rolling_friction`] are ignored here (see the crate docs).
 
-use plant_api::{N_ARMS, N_JOINTS, SceneError, SceneSpec};
+use plant_api::robot::root_link;
+use plant_api::{N_ARMS, N_JOINTS, SceneSpec};
 use rapier3d_f64::prelude::*;
 
-/// Path of the arm URDF this module reads (compiled in as [`IIWA14_URDF`]).
-pub const IIWA14_URDF_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf");
-/// The arm URDF, compiled in.
-pub const IIWA14_URDF: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/iiwa14.urdf"));
-/// Name of the URDF link whose collision sphere is the fingertip.
-pub const FINGERTIP_LINK: &str = "fingertip";
+pub use plant_api::robot::{FINGERTIP_LINK, IIWA14_URDF, IIWA14_URDF_PATH, arm_urdf};
 
 /// Collision group of the floor.
 pub const GROUP_FLOOR: Group = Group::GROUP_1;
@@ -48,18 +44,7 @@ pub const GROUP_LINK: Group = Group::GROUP_3;
 pub const GROUP_FINGERTIP: Group = Group::GROUP_4;
 
 /// Why the scene could not be built.
-#[derive(Debug, thiserror::Error)]
-pub enum BuildError {
-    /// The scene does not validate.
-    #[error(transparent)]
-    Scene(#[from] SceneError),
-    /// The URDF could not be parsed.
-    #[error("URDF: {0}")]
-    Urdf(String),
-    /// The URDF uses something this builder does not translate.
-    #[error("URDF not supported: {0}")]
-    Unsupported(String),
-}
+pub type BuildError = plant_api::robot::RobotError;
 
 /// One actuated joint of an arm.
 #[derive(Clone, Debug)]
@@ -101,14 +86,6 @@ pub struct World {
     pub floor: ColliderHandle,
 }
 
-/// Parses the compiled-in arm URDF.
-///
-/// # Errors
-/// [`BuildError::Urdf`] if it does not parse.
-pub fn arm_urdf() -> Result<urdf_rs::Robot, BuildError> {
-    urdf_rs::read_from_string(IIWA14_URDF).map_err(|e| BuildError::Urdf(e.to_string()))
-}
-
 /// URDF pose (fixed-axis roll-pitch-yaw, R = Rz(y)·Ry(p)·Rx(r)) as a rapier pose.
 pub fn urdf_pose(p: &urdf_rs::Pose) -> Pose {
     let [x, y, z] = p.xyz.0;
@@ -137,14 +114,6 @@ fn inertial_mprops(i: &urdf_rs::Inertial) -> Option<MassProperties> {
     let rm = Matrix::from_quat(r);
     let inertia = rm * local * rm.transpose();
     Some(MassProperties::with_inertia_matrix(vec3(i.origin.xyz.0), m, inertia))
-}
-
-fn root_link(robot: &urdf_rs::Robot) -> Result<&str, BuildError> {
-    let mut roots = robot.links.iter().filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name));
-    match (roots.next(), roots.next()) {
-        (Some(root), None) => Ok(&root.name),
-        _ => Err(BuildError::Unsupported("the URDF must have exactly one root link".into())),
-    }
 }
 
 /// The rotation taking rapier's revolute axis (x) onto `axis`.
