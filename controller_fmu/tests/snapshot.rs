@@ -57,3 +57,78 @@ fn a_restored_fresh_controller_continues_exactly() {
         assert!(phases.contains(&p), "{p:?} not reached: {phases:?}");
     }
 }
+
+#[path = "support/carry_inputs.rs"]
+mod carry_inputs;
+
+/// Steps `c` from step `from` to `to` on the synthetic carry ([`carry_inputs`]); returns each
+/// step's outputs as text.
+fn run_carry(c: &mut Controller, from: usize, to: usize, out: &mut Outputs, turning: bool) -> Vec<String> {
+    let p = *c.params();
+    let pregrasp = [c.pregrasp_configuration(0), c.pregrasp_configuration(1)];
+    (from..to)
+        .map(|k| {
+            let i = carry_inputs::inputs(&pregrasp, p.trajectory.pick, k as f64 * p.control_step, out.phase, out.parcel_desired, turning);
+            c.step(&i, p.control_step, out);
+            format!("{out:?}")
+        })
+        .collect()
+}
+
+#[test]
+fn a_restored_controller_continues_exactly_from_a_turning_sliding_carry() {
+    // Every 0.125 s from the squeeze to the end: the spin loop's state (reference, last spin,
+    // integral, moment), the slip loop's (last slip, raised squeeze) and the mass estimate are
+    // all nonzero during this carry, and each must be carried over by snapshot/restore.
+    let params = carry_inputs::params();
+    let h = params.control_step;
+    let steps = (carry_inputs::DURATION / h) as usize;
+    let mut original = Controller::new(params).unwrap();
+    let mut out = Outputs::default();
+    let mut phases = Vec::new();
+    let chunk = 30;
+    let mut k = 0;
+    while k + chunk <= steps {
+        run_carry(&mut original, k, k + chunk, &mut out, true);
+        k += chunk;
+        if out.phase == Phase::PreGrasp {
+            continue; // joint space only: covered by a_restored_fresh_controller_continues_exactly
+        }
+        let snapshot = original.snapshot();
+        let mut fresh = Controller::new(params).unwrap();
+        fresh.restore(&snapshot);
+        assert_eq!(fresh.snapshot(), snapshot, "at step {k}");
+        let (mut out_probe, mut out_fresh) = (out, out);
+        let mut probe = original.clone();
+        let to = (k + 4 * chunk).min(steps);
+        let a = run_carry(&mut probe, k, to, &mut out_probe, true);
+        let b = run_carry(&mut fresh, k, to, &mut out_fresh, true);
+        assert_eq!(a, b, "restored at step {k} ({:?})", out.phase);
+        phases.push(out.phase);
+    }
+    assert_eq!(out.failure, None, "the synthetic episode ends placed");
+    for p in [Phase::Approach, Phase::Squeeze, Phase::Carry, Phase::Release, Phase::Retreat, Phase::Done] {
+        assert!(phases.contains(&p), "{p:?} not reached: {phases:?}");
+    }
+}
+
+#[test]
+fn mid_carry_the_snapshot_holds_spin_and_estimator_state() {
+    // Only equality on the snapshot: the turning parcel leaves a snapshot that differs from the
+    // one of a parcel held level, and the estimate is under way.
+    let params = carry_inputs::params();
+    let h = params.control_step;
+    let mid_carry = ((4.4 + 1.0) / h) as usize; // the carry starts at 4.4 s (default schedule)
+    let at_mid_carry = |turning| {
+        let mut c = Controller::new(params).unwrap();
+        let mut out = Outputs::default();
+        run_carry(&mut c, 0, mid_carry, &mut out, turning);
+        assert_eq!(out.phase, Phase::Carry);
+        (c.snapshot(), out)
+    };
+    let (turning, out) = at_mid_carry(true);
+    let (level, out_level) = at_mid_carry(false);
+    assert_ne!(turning, level, "the spin loop's state is part of the snapshot");
+    assert!(out.mass_estimate.abs() > 0.1 && out_level.mass_estimate.abs() > 0.1, "m̂ = {}", out.mass_estimate);
+    assert!(out.slip > params.force_closure.slip_onset, "slip {}", out.slip);
+}
