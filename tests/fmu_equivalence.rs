@@ -2,9 +2,8 @@
 //! (`FmuBackend`, through the `fmi` crate) and through the native backend give the same
 //! time series, column by column.
 //!
-//! Needs `target/fmu/parcel_lift_controller.fmu` (or `PARCEL_LIFT_FMU`); `cargo xtask test`
-//! builds it before the cargo tests. Without it the test is skipped loudly, except under CI
-//! (`CI` set), where it fails.
+//! Needs the built FMU (`PARCEL_LIFT_FMU`, which `cargo xtask test` sets to the FMU it has just
+//! built, else `$CARGO_TARGET_DIR/fmu/` or `target/fmu/`); without it the tests fail.
 
 mod support;
 
@@ -26,45 +25,40 @@ fn csv(sc: &Scenario, backend: &mut dyn ControllerBackend) -> String {
     timeseries_csv(&e.samples)
 }
 
-/// Header and rows of a CSV of numbers.
-fn parse(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-    let mut lines = text.lines();
-    let header = lines.next().expect("a header").split(',').map(str::to_string).collect();
-    let rows = lines.map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or_else(|_| panic!("not a number: {x}"))).collect()).collect();
-    (header, rows)
+/// The first cell where two CSV texts differ: (row, column name, left, right).
+fn first_difference<'a>(a: &'a str, b: &'a str) -> Option<(usize, &'a str, &'a str, &'a str)> {
+    let header: Vec<&str> = a.lines().next().unwrap_or("").split(',').collect();
+    for (row, (la, lb)) in a.lines().zip(b.lines()).enumerate() {
+        for (c, (x, y)) in la.split(',').zip(lb.split(',')).enumerate() {
+            if x != y {
+                return Some((row, header.get(c).copied().unwrap_or("?"), x, y));
+            }
+        }
+    }
+    None
 }
 
 #[test]
 fn fmu_and_native_give_the_same_time_series() {
-    let Some(path) = support::built_fmu("fmu_and_native_give_the_same_time_series") else { return };
+    let path = support::built_fmu();
     let sc = scenario();
     let native = csv(&sc, &mut NativeBackend(Controller::new(sc.controller).expect("valid parameters")));
     let mut fmu = FmuBackend::load(&path, &sc.controller).expect("the FMU loads and initializes");
     let through_fmu = csv(&sc, &mut fmu);
 
-    let (h_native, native) = parse(&native);
-    let (h_fmu, through_fmu) = parse(&through_fmu);
-    assert_eq!(h_native, h_fmu, "same columns");
-    assert_eq!(native.len(), through_fmu.len(), "same number of rows");
-    assert!(native.len() > 1000, "a whole episode: {} rows", native.len());
-    let mut worst = (0.0f64, String::new());
-    for (c, name) in h_native.iter().enumerate() {
-        let diff = native
-            .iter()
-            .zip(&through_fmu)
-            .map(|(a, b)| if a[c].is_nan() && b[c].is_nan() { 0.0 } else { (a[c] - b[c]).abs() })
-            .fold(0.0, f64::max);
-        assert!(diff <= 1e-12, "column {name}: max |native − FMU| = {diff:e}");
-        if diff > worst.0 || worst.1.is_empty() {
-            worst = (diff, name.clone());
-        }
+    // The CSV prints every f64 in its shortest round-trip form: equal text is equal bits, and a
+    // NaN on one side only is a difference.
+    assert!(native.lines().count() > 1000, "a whole episode: {} rows", native.lines().count());
+    assert_eq!(native.lines().count(), through_fmu.lines().count(), "same number of rows");
+    if let Some((row, column, a, b)) = first_difference(&native, &through_fmu) {
+        panic!("native and FMU differ first at row {row}, column {column}: {a} against {b}");
     }
-    eprintln!("max |native − FMU| over {} columns × {} rows: {:e} ({})", h_native.len(), native.len(), worst.0, worst.1);
+    assert!(native == through_fmu, "the texts differ beyond their common cells");
 }
 
 #[test]
 fn the_fmus_refusal_comes_with_its_logged_message() {
-    let Some(path) = support::built_fmu("the_fmus_refusal_comes_with_its_logged_message") else { return };
+    let path = support::built_fmu();
     let mut params = scenario().controller;
     params.force_closure.mu = -0.5;
     let err = FmuBackend::load(&path, &params).err().expect("a negative μ is refused");

@@ -66,8 +66,9 @@ fn run_tests() -> Result<()> {
     let path = fmu::run()?;
     println!("FMU: {}", path.display());
     let mut tally = Tally::default();
-    let result = cargo_test(&["test", "--workspace", "--all-targets"], &mut tally)
-        .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &mut tally));
+    // The FMU tests find the FMU through PARCEL_LIFT_FMU (and fail without it).
+    let result = cargo_test(&["test", "--workspace", "--all-targets"], &path, &mut tally)
+        .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &path, &mut tally));
     println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
     result?;
     python::run_tests(&path)
@@ -115,13 +116,15 @@ impl Tally {
     }
 }
 
-/// Run `cargo <args>`, passing its output through and tallying its test results.
-fn cargo_test(args: &[&str], tally: &mut Tally) -> Result<()> {
+/// Run `cargo <args>` with `PARCEL_LIFT_FMU=fmu`, passing its output through and tallying its
+/// test results.
+fn cargo_test(args: &[&str], fmu: &std::path::Path, tally: &mut Tally) -> Result<()> {
     use std::io::{BufRead, BufReader};
     use std::process::Stdio;
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut child = Command::new(&cargo)
         .args(args)
+        .env("PARCEL_LIFT_FMU", fmu)
         .current_dir(setup::workspace_root())
         .stdout(Stdio::piped())
         .spawn()
