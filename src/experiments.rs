@@ -4,8 +4,8 @@
 //! reported beside the thesis's printed numbers.
 
 use std::collections::BTreeMap;
-use std::fs::{self, File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::fs::{self, OpenOptions};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
@@ -135,14 +135,25 @@ pub struct CellResult {
     /// `null` on success; a failure reason, or `unreachable: …` when the controller refused
     /// the task at construction.
     pub failure: Option<String>,
+    #[serde(deserialize_with = "nan_from_null")]
     pub final_position_error_m: f64,
+    #[serde(deserialize_with = "nan_from_null")]
     pub position_mse_m2: f64,
+    #[serde(deserialize_with = "nan_from_null")]
     pub mass_estimate_kg: f64,
+    #[serde(deserialize_with = "nan_from_null")]
     pub max_slip_m: f64,
     /// Largest turn of the parcel about the grasp axis (rad).
+    #[serde(deserialize_with = "nan_from_null")]
     pub max_parcel_spin_rad: f64,
     /// Largest squeeze commanded (N).
+    #[serde(deserialize_with = "nan_from_null")]
     pub max_internal_force_n: f64,
+}
+
+/// JSON writes a NaN (the numbers of a cell that did not run) as `null`: read it back as NaN.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// The scenario of a robustness cell.
@@ -244,8 +255,7 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
     let journal = dir.join("cells.jsonl");
     let mut done: BTreeMap<(usize, Variant), CellResult> = BTreeMap::new();
     if opts.resume && journal.is_file() {
-        for line in BufReader::new(File::open(&journal)?).lines() {
-            let r: CellResult = serde_json::from_str(&line?).context("cells.jsonl is damaged; rerun without --resume")?;
+        for r in read_journal(&journal)? {
             done.insert((r.index, r.variant), r);
         }
     } else if journal.exists() {
@@ -279,6 +289,24 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
     }
     let results: Vec<CellResult> = done.into_values().collect();
     write_grid_reports(&dir, &results)?;
+    Ok(results)
+}
+
+/// The finished cells of a journal. A run killed while it wrote a line leaves that line without
+/// its newline: it is cut off the file (its cell runs again), so that the lines appended next
+/// start on a line of their own. A complete line that does not parse is an error.
+fn read_journal(journal: &Path) -> Result<Vec<CellResult>> {
+    let bytes = fs::read(journal).with_context(|| format!("cannot read {}", journal.display()))?;
+    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let mut results = Vec::new();
+    for (k, line) in bytes[..complete].split(|&b| b == b'\n').enumerate().filter(|(_, l)| !l.is_empty()) {
+        let r: CellResult = serde_json::from_slice(line)
+            .with_context(|| format!("{} is damaged at line {}; rerun without --resume", journal.display(), k + 1))?;
+        results.push(r);
+    }
+    if complete < bytes.len() {
+        OpenOptions::new().write(true).open(journal)?.set_len(complete as u64)?;
+    }
     Ok(results)
 }
 

@@ -148,3 +148,122 @@ fn tracking_force_torque_and_estimate_figures_state_their_headline_numbers() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// Cells that are refused at construction (starts out of reach): the journal's machinery
+/// without running an episode.
+fn unreachable_cells() -> Vec<ex::Cell> {
+    [0.4, 0.45, 0.5].iter().map(|&x| ex::Cell { start_x: x, ..ex::TABLE_4_5[2] }).collect()
+}
+
+#[test]
+fn resume_continues_from_a_journal_cut_in_the_middle_of_a_line() {
+    let cells = unreachable_cells();
+    let out = temp_dir("resume-cut");
+    let opts = GridOptions { out: &out, jobs: 2, resume: false };
+    let full = ex::run_grid("cut", &cells, &Variant::GRID, &opts).unwrap();
+    assert_eq!(full.len(), 6);
+    let path = out.join("cut/cells.jsonl");
+    let journal = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = journal.lines().collect();
+    assert_eq!(lines.len(), 6);
+
+    // A journal that resume reads: a result that was never computed this way stays as written.
+    let mut forged: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    forged["failure"] = "unreachable: forged".into();
+    // Killed while writing the fourth line: three whole lines and half of one.
+    let cut = format!("{forged}\n{}\n{}\n{}", lines[1], lines[2], &lines[3][..lines[3].len() / 2]);
+    std::fs::write(&path, &cut).unwrap();
+    let resumed = ex::run_grid("cut", &cells, &Variant::GRID, &GridOptions { resume: true, ..opts }).unwrap();
+    let key = |r: &ex::CellResult| (r.index, r.variant);
+    let forged_key: (usize, Variant) = (forged["index"].as_u64().unwrap() as usize, serde_json::from_value(forged["variant"].clone()).unwrap());
+    for r in &resumed {
+        let want = if key(r) == forged_key { Some("unreachable: forged") } else { full.iter().find(|f| key(f) == key(r)).unwrap().failure.as_deref() };
+        assert_eq!(r.failure.as_deref(), want, "{:?}", key(r));
+    }
+    // Every cell exactly once, every line whole.
+    let journal = std::fs::read_to_string(&path).unwrap();
+    assert!(journal.ends_with('\n'));
+    let mut keys: Vec<_> = journal.lines().map(|l| key(&serde_json::from_str::<ex::CellResult>(l).expect("a whole line"))).collect();
+    keys.sort();
+    let mut want: Vec<_> = full.iter().map(key).collect();
+    want.sort();
+    assert_eq!(keys, want);
+
+    // A damaged whole line is an error, not a silent rerun.
+    std::fs::write(&path, format!("{}\n{{not json}}\n", lines[0])).unwrap();
+    let err = ex::run_grid("cut", &cells, &Variant::GRID, &GridOptions { resume: true, ..opts }).unwrap_err();
+    assert!(format!("{err:#}").contains("damaged at line 2"), "{err:#}");
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// `parcel-lift experiment table-4.6 --controller native` with `extra` flags into `out`.
+fn experiment_command(out: &std::path::Path, extra: &[&str]) -> std::process::Command {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_parcel-lift"));
+    cmd.args(["experiment", "table-4.6", "--controller", "native", "--out"]).arg(out).args(extra);
+    cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
+    cmd
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_files_as_an_uninterrupted_one_with_other_jobs() {
+    // Table 4.6 (3 cells × 2 variants): once with --jobs 2, once with --jobs 1 killed after its
+    // first finished cell and resumed. Each cell is in the journal exactly once, and the two
+    // processes write byte-identical results.
+    let (a, b) = (temp_dir("kill-a"), temp_dir("kill-b"));
+    let mut killed = experiment_command(&b, &["--jobs", "1"]).spawn().unwrap();
+    let journal = b.join("table-4.6/cells.jsonl");
+    let lines = |p: &std::path::Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
+    while lines(&journal) == 0 {
+        assert!(killed.try_wait().unwrap().is_none(), "the run ended before it was killed");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    killed.kill().unwrap();
+    killed.wait().unwrap();
+    let before = lines(&journal);
+    assert!((1..6).contains(&before), "killed mid-way: {before} of 6 cells");
+    assert!(!b.join("table-4.6/results.json").exists(), "the killed run wrote no report");
+
+    let status = experiment_command(&a, &["--jobs", "2"]).status().unwrap();
+    assert!(status.success());
+    let status = experiment_command(&b, &["--jobs", "1", "--resume"]).status().unwrap();
+    assert!(status.success());
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let mut keys: Vec<(usize, String)> = text
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("a whole line");
+            (v["index"].as_u64().unwrap() as usize, v["variant"].to_string())
+        })
+        .collect();
+    keys.sort();
+    let n = keys.len();
+    keys.dedup();
+    assert_eq!((n, keys.len()), (6, 6), "every cell once: {text}");
+    for f in ["results.csv", "results.json", "table.md", "cells.png"] {
+        let (x, y) = (std::fs::read(a.join("table-4.6").join(f)).unwrap(), std::fs::read(b.join("table-4.6").join(f)).unwrap());
+        assert!(x == y, "{f} differs between --jobs 2 and the killed and resumed --jobs 1");
+    }
+    std::fs::remove_dir_all(&a).unwrap();
+    std::fs::remove_dir_all(&b).unwrap();
+}
+
+#[test]
+fn the_first_failing_masses_are_12_12_and_14_kg() {
+    // README, "Results so far": table 4.3 extended upward fails first at 12 kg (0.2 and 0.3 m)
+    // and 14 kg (0.4 m). The pair on each side of each limit (the search below them, 8 kg up,
+    // is `experiment table-4.3-extended`; the lighter masses are table 4.3's and succeed).
+    let v = [Variant::GRID[0]];
+    let pairs = [(0.2, 11.0), (0.3, 11.0), (0.4, 13.0)];
+    let cells: Vec<ex::Cell> = pairs
+        .iter()
+        .flat_map(|&(size, ok)| [ok, ok + 1.0].map(|mass| ex::Cell { mass, size, com: [0.0; 3], start_x: 0.0, duration: 2.0, thesis_success: false }))
+        .collect();
+    let out = temp_dir("mass-limit");
+    let r = ex::run_grid("limit", &cells, &v, &GridOptions { out: &out, jobs: 2, resume: false }).unwrap();
+    for (k, &(size, ok)) in pairs.iter().enumerate() {
+        let (heaviest, first) = (&r[2 * k], &r[2 * k + 1]);
+        assert!(heaviest.success, "{size} m, {ok} kg: {:?}", heaviest.failure);
+        assert_eq!(first.failure.as_deref(), Some("slipped"), "{size} m, {} kg", ok + 1.0);
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
