@@ -239,6 +239,9 @@ fn a_killed_run_resumes_to_the_same_files_as_an_uninterrupted_one_with_other_job
     let n = keys.len();
     keys.dedup();
     assert_eq!((n, keys.len()), (6, 6), "every cell once: {text}");
+    // Table 4.6 of the README: 3/3 with either form of eq. 3.4.
+    let results: Vec<ex::CellResult> = serde_json::from_slice(&std::fs::read(a.join("table-4.6/results.json")).unwrap()).unwrap();
+    assert_eq!(results.iter().filter(|r| r.success).count(), 6, "{results:?}");
     for f in ["results.csv", "results.json", "table.md", "cells.png"] {
         let (x, y) = (std::fs::read(a.join("table-4.6").join(f)).unwrap(), std::fs::read(b.join("table-4.6").join(f)).unwrap());
         assert!(x == y, "{f} differs between --jobs 2 and the killed and resumed --jobs 1");
@@ -264,6 +267,21 @@ fn the_first_failing_masses_are_12_12_and_14_kg() {
         let (heaviest, first) = (&r[2 * k], &r[2 * k + 1]);
         assert!(heaviest.success, "{size} m, {ok} kg: {:?}", heaviest.failure);
         assert_eq!(first.failure.as_deref(), Some("slipped"), "{size} m, {} kg", ok + 1.0);
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn the_robustness_grids_succeed_in_every_cell() {
+    // README, "Results so far": tables 4.3, 4.4 and 4.5 succeed in every cell (18/18, 18/18,
+    // 8/8) with either form of eq. 3.4 (4.6's 3/3 is checked by the killed-run test above).
+    let out = temp_dir("grids");
+    let opts = GridOptions { out: &out, jobs: 2, resume: false };
+    for (name, cells) in [("t43", &ex::TABLE_4_3[..]), ("t44", &ex::TABLE_4_4[..]), ("t45", &ex::TABLE_4_5[..])] {
+        let r = ex::run_grid(name, cells, &Variant::GRID, &opts).unwrap();
+        let failed: Vec<_> = r.iter().filter(|r| !r.success).map(|r| (r.index, r.variant.eq34, r.failure.clone())).collect();
+        assert!(failed.is_empty(), "{name}: {failed:?}");
+        assert_eq!(r.len(), 2 * cells.len());
     }
     std::fs::remove_dir_all(&out).unwrap();
 }

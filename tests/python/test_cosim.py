@@ -1,6 +1,7 @@
 """examples/python/cosim_mujoco.py (fmpy's FMU2Slave against MuJoCo's Python bindings) against
 the Rust harness (`parcel-lift run --controller fmu`) on the 5 kg / 0.2 m / 2 s adaptive case:
-the same final parcel position (within 1 mm) and the same success.
+as many samples at the same times, the same parcel trajectory sample by sample, and the same
+success.
 
 Run by `cargo xtask test`, which builds the FMU and the release CLI first; their paths come
 from PARCEL_LIFT_FMU and PARCEL_LIFT_BIN, else target/fmu/… and target/release/parcel-lift.
@@ -20,6 +21,10 @@ BIN = os.environ.get("PARCEL_LIFT_BIN", str(ROOT / "target/release/parcel-lift")
 
 sys.path.insert(0, str(ROOT / "examples/python"))
 import cosim_mujoco  # noqa: E402
+
+# Largest |parcel position, Python − Rust| over the episode that the test accepts (m).
+# TRAJECTORY_BOUND_PLACEHOLDER
+TRAJECTORY_BOUND_M = 0.0
 
 FIVE_KG = """\
 [scene]
@@ -62,15 +67,18 @@ def test_python_cosim_matches_the_rust_harness(tmp_path):
     py_final = summary["final_parcel_position"]
 
     final_diff = math.dist(py_final, rust_final)
-    # The whole trajectory, for the record (same libmujoco 3.17.0, same calls: expect 0).
-    n = min(len(rows), len(rust))
+    # The whole trajectory, sample by sample: the same libmujoco 3.17.0 driven by the same calls.
+    assert len(rows) == len(rust), f"{len(rows)} Python samples against {len(rust)} Rust samples"
+    time_diff = max(abs(rows[i][0] - float(rust[i]["time"])) for i in range(len(rows)))
     trajectory_diff = max(
-        abs(rows[i][1 + k] - float(rust[i][f"parcel.position[{k + 1}]"])) for i in range(n) for k in range(3)
+        abs(rows[i][1 + k] - float(rust[i][f"parcel.position[{k + 1}]"])) for i in range(len(rows)) for k in range(3)
     )
     print(f"python vs rust: final position {final_diff:.3e} m, trajectory max {trajectory_diff:.3e} m, "
-          f"{len(rows)} vs {len(rust)} samples")
+          f"time max {time_diff:.3e} s, {len(rows)} samples")
+    assert time_diff == 0.0, time_diff
+    assert trajectory_diff <= TRAJECTORY_BOUND_M, trajectory_diff
 
     assert summary["success"] == rust_summary["success"]
     assert summary["success"], summary
-    assert final_diff <= 1e-3, (py_final, rust_final)
-    assert abs(summary["final_position_error_m"] - rust_summary["final_position_error_m"]) <= 1e-3
+    assert final_diff <= TRAJECTORY_BOUND_M, (py_final, rust_final)
+    assert abs(summary["final_position_error_m"] - rust_summary["final_position_error_m"]) <= TRAJECTORY_BOUND_M
