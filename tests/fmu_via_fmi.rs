@@ -83,8 +83,12 @@ fn assert_error<T: std::fmt::Debug>(r: Result<T, Fmi2Error>, name: &str, needles
 
 #[test]
 fn a_step_before_initialization_is_refused_with_a_message() {
-    let (_fmu, i) = instantiate("step-before-init");
-    assert_error(i.do_step(0.0, H, true), "step-before-init", &["fmi2DoStep"]);
+    let (_fmu, mut i) = instantiate("step-before-init");
+    assert_error(i.do_step(0.0, H, true), "step-before-init", &["fmi2DoStep: not allowed in state instantiated"]);
+    // Refused, not failed: the instance is still instantiated and initializes.
+    FmiInstance::enter_initialization_mode(&mut i, None, 0.0, None).expect("still in state instantiated");
+    Common::exit_initialization_mode(&mut i).expect("exit initialization");
+    i.do_step(0.0, H, true).expect("a step after initialization");
 }
 
 #[test]
