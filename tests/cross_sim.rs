@@ -29,12 +29,16 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         let rel = (ra.mass_estimate_kg - mj.mass_estimate_kg).abs() / mj.mass_estimate_kg;
         assert!(rel < 0.05, "m̂ rapier {} vs MuJoCo {}", ra.mass_estimate_kg, mj.mass_estimate_kg);
         assert!(ra.max_slip_m < 0.01, "rapier slip {}", ra.max_slip_m);
-        // Both hold the parcel with about the same squeeze through the carry. rapier's rigid
-        // contacts spike at lift-off, and the slip loop answers a spike with more squeeze: in
-        // fig. 4.2's non-adaptive case its carry peak is 1.27 × MuJoCo's (115 against 91 N).
+        // The carry's peak squeeze, rapier over MuJoCo. Measured: 0.985 in the default case
+        // (84.1 against 85.4 N). rapier's rigid contacts spike at lift-off, and the slip loop
+        // answers a spike with more squeeze: in fig. 4.2's non-adaptive case the ratio is 1.267
+        // (115.5 against 91.2 N). Each pinned within ±0.05.
+        let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
+        let measured = if row.case.group == "fig-4.2" { 1.267 } else { 0.985 };
         assert!(
-            (ra.carry_peak_force_n - mj.carry_peak_force_n).abs() < 0.3 * mj.carry_peak_force_n,
-            "carry peak rapier {} vs MuJoCo {}",
+            (ratio - measured).abs() < 0.05,
+            "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",
+            row.case.group,
             ra.carry_peak_force_n,
             mj.carry_peak_force_n
         );

@@ -1,12 +1,13 @@
 //! The controller's own model (`controller_fmu::model`, from `models/iiwa14.urdf`) against
 //! MuJoCo's (the MJCF `mujoco_plant::mjcf::arm_mjcf` generates from the same URDF): one arm on
 //! the world origin, 1000 seeded random configurations within the joint limits (DESIGN.md,
-//! "Quality bar": agreement to about 1e-9 relative).
+//! "Quality bar": agreement to about 1e-9 relative; here 1e-12).
 //!
 //! Error measure, for every quantity: the norm-relative error ‖a − b‖ / max(‖b‖, 1e-12), a the
 //! model's value, b MuJoCo's, ‖·‖ the Frobenius norm of the whole matrix or vector (M, J_b,
 //! R) or the Euclidean norm (g, c, p). The worst over all samples is printed (`--nocapture`)
-//! and must be ≤ 1e-9.
+//! and must be ≤ 1e-12 (measured: 9e-14 for c with gravity on, where two biases of about the
+//! same size are subtracted; 3e-15 or less for M, g, c + g, J_b and the pose).
 //!
 //! MuJoCo side: M = `mj_fullM`; `qfrc_bias` = c(q, q̇) + g(q), so g = qfrc_bias at q̇ = 0 and
 //! c = qfrc_bias(q, q̇) − qfrc_bias(q, 0) with gravity on, or qfrc_bias(q, q̇) directly with
@@ -25,7 +26,7 @@ use rand_chacha::ChaCha8Rng;
 
 const N: usize = 7;
 const SAMPLES: usize = 1000;
-const TOL: f64 = 1e-9;
+const TOL: f64 = 1e-12;
 const SEED: u64 = 0x11_0a_14;
 /// Name of the fingertip site of the single arm (`arm_mjcf` prefixes names `arm1_`).
 const FINGERTIP_SITE: &str = "arm1_fingertip";
