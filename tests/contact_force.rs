@@ -1,7 +1,8 @@
 //! Both plants' fingertip force sensors against a force known without them: at the end of the
 //! squeeze the arms are still and the parcel rests on the floor, so each arm's applied joint
 //! torques minus its gravity torques are `J_bᵀ` times the contact wrench on the fingertip; its
-//! component along the push (+x in the arm's base frame) must be the sensed normal force.
+//! component along the push (+x in the arm's base frame) must be the sensed normal force. And
+//! rapier's emulated torsional friction, seen the same way, stays within its cap.
 
 use controller_fmu::control::Phase;
 use controller_fmu::model::{Arm, ChainMode};
@@ -39,4 +40,57 @@ fn the_sensed_normal_force_is_the_force_the_joint_torques_exert() {
             assert!((sensed - from_torques).abs() < 1e-3 * sensed, "{plant:?} arm {}: sensed {sensed} N, torques say {from_torques} N", arm + 1);
         }
     }
+}
+
+/// The moment about the push axis (+x of the arm's base frame) on the fingertip's centre that
+/// the joint torques balance beyond the arm's own inverse dynamics at `qdd`. Tangential friction
+/// acts at the contact point, on the push axis through the centre, so it has no moment about
+/// that axis: what is left is the contact's torsional friction.
+fn spin_moment_from_torques(model: &Arm<7>, q: &[f64; 7], qd: &[f64; 7], qdd: &SVector<f64, 7>, tau: &[f64; 7]) -> f64 {
+    let q = SVector::<f64, 7>::from(*q);
+    let state = model.state(&q);
+    let id = model.inverse_dynamics(&state, &SVector::from(*qd), qdd, model.gravity_base(), &nalgebra::Vector6::zeros());
+    let residual = SVector::<f64, 7>::from(*tau) - id;
+    let jb = model.jacobian_body(&q);
+    let wrench = (jb * jb.transpose()).cholesky().expect("J_b has full rank").solve(&(jb * residual));
+    let rotation = model.forward_kinematics(&q).fixed_view::<3, 3>(0, 0).into_owned();
+    (rotation * wrench.fixed_rows::<3>(0)).dot(&Vector3::x())
+}
+
+#[test]
+fn rapier_s_torsional_friction_stays_within_its_cap() {
+    // Table 4.4's 7 kg parcel with its CoM 0.075 m off the grasp axis in y: its weight turns it
+    // about the grasp axis with 5.2 N·m, which the two contacts hold through torsional friction,
+    // each at most torsional_friction × N; early in the carry the contacts reach that cap.
+    // The moment comes from the joint torques through the model's inverse dynamics with the
+    // acceleration differenced over one control step, which is not the acceleration while the
+    // contacts jolt: the first 0.2 s of the carry (lift-off) and steps with |q̈| > 50 rad/s² are
+    // left out. Measured: the largest moment is 1.077 × the cap, at 4.646 s, while the contacts
+    // slip in spin (the 8 % above it is the estimate's error or the cap lagging the normal force
+    // by a substep; a cap that did not hold would show as twice it or more).
+    let model = Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa");
+    let cell = parcel_lift::experiments::TABLE_4_4[14];
+    assert_eq!((cell.mass, cell.com), (7.0, [0.0, 0.075, 0.0]));
+    let sc = parcel_lift::experiments::cell_scenario(&cell, &parcel_lift::experiments::Variant::GRID[0]);
+    let e = parcel_lift::experiments::run_scenario_on(PlantKind::Rapier, &sc).expect("runs");
+    let h = sc.controller.control_step;
+    let carry_start = e.samples.iter().find(|s| s.outputs.phase == Phase::Carry).expect("a carry").inputs.time;
+    let mut worst = (0.0f64, 0.0);
+    for w in e.samples.windows(2).filter(|w| w[0].outputs.phase == Phase::Carry && w[1].outputs.phase == Phase::Carry) {
+        let (s, next) = (&w[0], &w[1]);
+        for arm in 0..2 {
+            let qdd = (SVector::<f64, 7>::from(next.inputs.qd[arm]) - SVector::from(s.inputs.qd[arm])) / h;
+            if qdd.norm() > 50.0 || s.inputs.time < carry_start + 0.2 {
+                continue;
+            }
+            let m = spin_moment_from_torques(&model, &s.inputs.q[arm], &s.inputs.qd[arm], &qdd, &s.sensors.tau_applied[arm]);
+            let cap = sc.scene.torsional_friction * s.inputs.normal_force[arm];
+            if m.abs() / cap > worst.0 {
+                worst = (m.abs() / cap, s.inputs.time);
+            }
+        }
+    }
+    eprintln!("largest torsional moment: {:.3} × the cap, at {:.3} s", worst.0, worst.1);
+    assert!(worst.0 > 0.9, "the contacts reach their torsional cap: {worst:?}");
+    assert!(worst.0 < 1.1, "a torsional moment of {:.3} × the cap at {} s", worst.0, worst.1);
 }
