@@ -67,7 +67,7 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
     // contacts jolt: the first 0.2 s of the carry (lift-off) and steps with |q̈| > 50 rad/s² are
     // left out. Measured: the largest moment is 1.077 × the cap, at 4.646 s, while the contacts
     // slip in spin (the 8 % above it is the estimate's error or the cap lagging the normal force
-    // by a substep; a cap that did not hold would show as twice it or more).
+    // by a substep; with the plant's cap made 3× too large this measures 1.58 × and fails).
     let model = Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa");
     let cell = parcel_lift::experiments::TABLE_4_4[14];
     assert_eq!((cell.mass, cell.com), (7.0, [0.0, 0.075, 0.0]));
