@@ -1,4 +1,6 @@
-//! `Controller::step` does not allocate, in any phase (counted by the allocator in `support/`).
+//! `Controller::step` does not allocate, in any phase (counted by the allocator in `support/`):
+//! an episode that fails in the carry (the failed branch), and a synthetic one that runs through
+//! every phase to `Done` with the spin and slip loops active (`support/carry_inputs.rs`).
 
 use controller_fmu::control::{Controller, Inputs, Outputs, Params, Phase};
 
