@@ -434,3 +434,89 @@ fn a_panic_is_an_error_and_only_reset_or_free_are_accepted_after() {
     f.initialize();
     assert_eq!(f.do_step(0.0, H), fmi2OK);
 }
+
+#[path = "support/carry_inputs.rs"]
+mod carry_inputs;
+
+/// Steps `f` from step `from` to `to` on the synthetic carry ([`carry_inputs`]), every Real
+/// output after each step.
+fn run_carry(f: &Fmu, from: usize, to: usize) -> Vec<Vec<f64>> {
+    let params = carry_inputs::params();
+    let c = controller_fmu::control::Controller::new(params).unwrap();
+    let pregrasp = [c.pregrasp_configuration(0), c.pregrasp_configuration(1)];
+    let mut vrs: Vec<fmi2ValueReference> = Vec::new();
+    for what in ["q", "qd"] {
+        for arm in 1..=2 {
+            vrs.extend((1..=7).map(|k| vr(&format!("arm{arm}.{what}[{k}]"))));
+        }
+    }
+    vrs.extend(["arm1.normal_force", "arm2.normal_force"].map(vr));
+    vrs.extend((1..=3).map(|k| vr(&format!("parcel.position[{k}]"))));
+    vrs.extend((1..=4).map(|k| vr(&format!("parcel.quat[{k}]"))));
+    let outputs = real_outputs();
+    (from..to)
+        .map(|k| {
+            let t = k as f64 * H;
+            let phase = controller_fmu::control::Phase::ALL[f.get_integer("phase") as usize];
+            let desired = [1, 2, 3].map(|i| f.get_real(&format!("parcel.position_desired[{i}]")));
+            let u = carry_inputs::inputs(&pregrasp, params.trajectory.pick, t, phase, desired, true);
+            let mut xs: Vec<f64> = u.q.iter().chain(&u.qd).flatten().copied().collect();
+            xs.extend(u.normal_force);
+            xs.extend(u.parcel_position);
+            xs.extend(u.parcel_quat);
+            // SAFETY: arrays of equal length.
+            assert_eq!(unsafe { fmi2SetReal(f.c, vrs.as_ptr(), vrs.len(), xs.as_ptr()) }, fmi2OK);
+            assert_eq!(f.do_step(t, H), fmi2OK, "step at {t}: {}", f.log.text());
+            f.reals(&outputs)
+        })
+        .collect()
+}
+
+#[test]
+fn fmu_state_replays_bitwise_from_the_middle_of_a_turning_sliding_carry() {
+    // From 5.4 s (1 s into the carry: spin loop, slip loop and estimator all under way), by
+    // fmi2SetFMUstate on the same instance and through the serialized bytes into another.
+    let carry_instance = || {
+        let f = instantiate();
+        let p = carry_inputs::params();
+        assert_eq!(f.set_real("failure.max_slip", p.failure.max_slip), fmi2OK);
+        assert_eq!(f.set_real("failure.drop_distance", p.failure.drop_distance), fmi2OK);
+        f.initialize();
+        f
+    };
+    let f = carry_instance();
+    let mid = (5.4 / H) as usize;
+    run_carry(&f, 0, mid);
+    assert_eq!(f.get_integer("phase"), controller_fmu::control::Phase::Carry.code() as i32);
+    assert!(f.get_real("mass_estimate").abs() > 0.1);
+    let mut state: fmi2FMUstate = std::ptr::null_mut();
+    // SAFETY: our instance; `state` is NULL, so the FMU allocates it.
+    assert_eq!(unsafe { fmi2GetFMUstate(f.c, &mut state) }, fmi2OK);
+    let mut size = 0;
+    // SAFETY: `state` came from fmi2GetFMUstate; `bytes` holds `size` bytes.
+    let bytes = unsafe {
+        assert_eq!(fmi2SerializedFMUstateSize(f.c, state, &mut size), fmi2OK);
+        let mut bytes = vec![0 as fmi2Byte; size];
+        assert_eq!(fmi2SerializeFMUstate(f.c, state, bytes.as_mut_ptr(), size), fmi2OK);
+        bytes
+    };
+    let first = run_carry(&f, mid, mid + 240);
+    // SAFETY: `state` came from fmi2GetFMUstate.
+    assert_eq!(unsafe { fmi2SetFMUstate(f.c, state) }, fmi2OK);
+    let again = run_carry(&f, mid, mid + 240);
+    assert!(same_bits(&first, &again), "fmi2SetFMUstate: the continuation differs");
+    let g = carry_instance();
+    let mut copy: fmi2FMUstate = std::ptr::null_mut();
+    // SAFETY: `bytes` holds `size` bytes; `copy` is NULL, so the FMU allocates it.
+    unsafe {
+        assert_eq!(fmi2DeSerializeFMUstate(g.c, bytes.as_ptr(), size, &mut copy), fmi2OK);
+        assert_eq!(fmi2SetFMUstate(g.c, copy), fmi2OK);
+    }
+    let third = run_carry(&g, mid, mid + 240);
+    assert!(same_bits(&first, &third), "fmi2DeSerializeFMUstate: the continuation differs");
+    // SAFETY: states of these instances, freed once.
+    unsafe {
+        assert_eq!(fmi2FreeFMUstate(f.c, &mut state), fmi2OK);
+        assert_eq!(fmi2FreeFMUstate(g.c, &mut copy), fmi2OK);
+    }
+}
