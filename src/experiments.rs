@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
+use crate::limits::LimitMode;
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plants::{PlantKind, new_plant};
 use crate::plot::{PALETTE, Panel, Series, write_png};
@@ -155,7 +156,21 @@ pub fn cell_scenario(c: &Cell, v: &Variant) -> Scenario {
     sc.controller.trajectory.duration = c.duration;
     sc.controller.force_closure.eq34 = v.eq34;
     sc.controller.estimator.adaptive = v.adaptive;
+    sc.limits = LIMITS.get().copied().unwrap_or(LimitMode::Report);
     sc.consistent()
+}
+
+/// How the experiments apply the velocity limits, chosen once per process by [`use_limits`];
+/// `report` when nothing chose: the thesis's tables are compared at its own durations, which
+/// break the limits.
+static LIMITS: OnceLock<LimitMode> = OnceLock::new();
+
+/// Apply the velocity limits to every experiment's episodes as `mode`.
+///
+/// # Errors
+/// If a mode was already chosen in this process.
+pub fn use_limits(mode: LimitMode) -> Result<()> {
+    LIMITS.set(mode).map_err(|_| anyhow::anyhow!("the experiments' limit mode was already chosen"))
 }
 
 /// The controller the experiments' episodes step against, chosen once per process by
@@ -620,14 +635,14 @@ type Change = (&'static str, &'static str, Cell, fn(&mut Scenario));
 pub const ABLATIONS: [Change; 9] = [
     ("table-4.4", "default", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |_| {}),
     ("table-4.4", "spin loop off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.spin_bandwidth = 0.0),
-    ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.scene.torsional_friction = 0.01),
+    ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| set_torsional_friction(sc, 0.01)),
     (
         "table-4.4",
         "spin loop off, torsional friction 0.01 m",
         cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
         |sc| {
             sc.controller.force_closure.spin_bandwidth = 0.0;
-            sc.scene.torsional_friction = 0.01;
+            set_torsional_friction(sc, 0.01);
         },
     ),
     ("table-4.3-extended", "default", cell(11.0, 0.2, C0, 0.0, 2.0, false), |_| {}),
@@ -636,6 +651,12 @@ pub const ABLATIONS: [Change; 9] = [
     ("table-4.5", "bases at ±0.9 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.9),
     ("table-4.5", "bases at ±0.82 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.82),
 ];
+
+/// A pad with torsional friction `mu_t` (m), in the world and in the controller's belief.
+fn set_torsional_friction(sc: &mut Scenario, mu_t: f64) {
+    sc.scene.torsional_friction = mu_t;
+    sc.controller.force_closure.mu_torsion = mu_t;
+}
 
 /// Run [`ABLATIONS`] into `out/ablations/`.
 ///

@@ -12,7 +12,7 @@
 //! messages to that instance, so an error carries the FMU's own explanation.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
@@ -29,6 +29,56 @@ use crate::master::ControllerBackend;
 
 /// The default place of the FMU that `cargo xtask fmu` writes, relative to the workspace.
 pub const DEFAULT_FMU: &str = "target/fmu/parcel_lift_controller.fmu";
+
+/// The environment variable that names the FMU when `--fmu` is not given.
+pub const FMU_ENV: &str = "PARCEL_LIFT_FMU";
+
+/// Where to look for the FMU without `--fmu` or [`FMU_ENV`], in order: the checkout's
+/// [`DEFAULT_FMU`] under the working directory, `<exe dir>/../fmu/` (the binary in
+/// `target/release/` beside `target/fmu/`), and beside the binary (an installed copy).
+pub fn fmu_candidates(cwd: &Path, exe: Option<&Path>) -> Vec<PathBuf> {
+    let file = "parcel_lift_controller.fmu";
+    let mut places = vec![cwd.join(DEFAULT_FMU)];
+    if let Some(dir) = exe.and_then(Path::parent) {
+        places.push(dir.join("..").join("fmu").join(file));
+        places.push(dir.join(file));
+    }
+    places
+}
+
+/// The FMU to load: `explicit` (`--fmu`) if given, else [`FMU_ENV`] if set, else the first of
+/// [`fmu_candidates`] that is a file.
+///
+/// # Errors
+/// An [`InputError`](crate::error::InputError) naming every place it looked.
+pub fn locate_fmu(explicit: Option<&Path>) -> Result<PathBuf> {
+    let env = std::env::var_os(FMU_ENV);
+    let cwd = std::env::current_dir().unwrap_or_default();
+    let exe = std::env::current_exe().ok();
+    locate_fmu_in(explicit, env.as_deref().map(Path::new), &cwd, exe.as_deref())
+}
+
+/// [`locate_fmu`] with its environment given.
+///
+/// # Errors
+/// As [`locate_fmu`].
+pub fn locate_fmu_in(explicit: Option<&Path>, env: Option<&Path>, cwd: &Path, exe: Option<&Path>) -> Result<PathBuf> {
+    let missing = |what: String| -> anyhow::Error {
+        crate::error::InputError(format!("{what}: build it with `cargo xtask fmu`, or pass --fmu PATH or --controller native")).into()
+    };
+    if let Some(path) = explicit {
+        return if path.is_file() { Ok(path.to_path_buf()) } else { Err(missing(format!("no FMU at {} (--fmu)", path.display()))) };
+    }
+    if let Some(path) = env.filter(|p| !p.as_os_str().is_empty()) {
+        return if path.is_file() { Ok(path.to_path_buf()) } else { Err(missing(format!("no FMU at {} ({FMU_ENV})", path.display()))) };
+    }
+    let places = fmu_candidates(cwd, exe);
+    if let Some(found) = places.iter().find(|p| p.is_file()) {
+        return Ok(found.clone());
+    }
+    let looked: Vec<String> = places.iter().map(|p| p.display().to_string()).collect();
+    Err(missing(format!("no FMU found; looked at {} (and {FMU_ENV} is not set)", looked.join(", "))))
+}
 
 /// The messages one instance logged, oldest first.
 #[derive(Default)]
@@ -324,6 +374,31 @@ pub fn cosim_json(scenario: &crate::master::Scenario) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fmu_is_found_beside_the_binary_and_a_miss_names_every_place() {
+        let root = std::env::temp_dir().join(format!("parcel-lift-locate-{}", std::process::id()));
+        let (cwd, exe) = (root.join("elsewhere"), root.join("target/release/parcel-lift"));
+        std::fs::create_dir_all(&cwd).unwrap();
+        std::fs::create_dir_all(root.join("target/fmu")).unwrap();
+        std::fs::create_dir_all(root.join("target/release")).unwrap();
+        let err = format!("{:#}", locate_fmu_in(None, None, &cwd, Some(&exe)).unwrap_err());
+        for place in fmu_candidates(&cwd, Some(&exe)) {
+            assert!(err.contains(&place.display().to_string()), "{err}");
+        }
+        assert!(err.contains(FMU_ENV), "{err}");
+        let fmu = root.join("target/fmu/parcel_lift_controller.fmu");
+        std::fs::write(&fmu, b"x").unwrap();
+        let found = locate_fmu_in(None, None, &cwd, Some(&exe)).unwrap();
+        assert_eq!(found.canonicalize().unwrap(), fmu.canonicalize().unwrap());
+        // The variable and the flag win, and a wrong one is an error, not a fallback.
+        assert_eq!(locate_fmu_in(None, Some(&fmu), Path::new("/"), None).unwrap(), fmu);
+        let err = format!("{:#}", locate_fmu_in(None, Some(Path::new("/no/such.fmu")), &cwd, Some(&exe)).unwrap_err());
+        assert!(err.contains("/no/such.fmu") && err.contains(FMU_ENV), "{err}");
+        let err = format!("{:#}", locate_fmu_in(Some(Path::new("/no/x.fmu")), Some(&fmu), &cwd, Some(&exe)).unwrap_err());
+        assert!(err.contains("/no/x.fmu (--fmu)"), "{err}");
+        std::fs::remove_dir_all(&root).ok();
+    }
 
     #[test]
     fn a_missing_fmu_file_is_an_error_naming_it() {

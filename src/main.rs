@@ -7,8 +7,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use controller_fmu::control::force_closure::Eq34Form;
 use controller_fmu::control::{ChainMode, Controller, Params};
-use parcel_lift::fmu_backend::{ControllerKind, controller_backend};
+use parcel_lift::fmu_backend::{ControllerKind, controller_backend, locate_fmu};
+use parcel_lift::limits::LimitMode;
 use parcel_lift::master::{Scenario, run_episode};
+use parcel_lift::scenario_file::ScenarioFile;
+use parcel_lift::sensors::{SensorNoise, SensorSpec};
 use parcel_lift::plants::{PlantKind, new_plant};
 use parcel_lift::record::write_episode;
 
@@ -48,11 +51,12 @@ enum Command {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Repeats of each timed loop (medians and ranges are reported).
-    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u64).range(1..=1000), allow_hyphen_values = true)]
     repeats: u64,
-    /// The FMU (written by `cargo xtask fmu`).
-    #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
-    fmu: PathBuf,
+    /// The FMU (written by `cargo xtask fmu`); default: $PARCEL_LIFT_FMU, else
+    /// target/fmu/… in the working directory, else beside the binary.
+    #[arg(long)]
+    fmu: Option<PathBuf>,
     /// Also write the report, with the machine it ran on, to this Markdown file.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -150,7 +154,7 @@ struct ExperimentArgs {
     #[arg(long, default_value = "out/experiments")]
     out: PathBuf,
     /// Parallel episodes (default: the number of cores).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     jobs: Option<usize>,
     /// Skip the cells an earlier, interrupted run already finished.
     #[arg(long)]
@@ -162,9 +166,14 @@ struct ExperimentArgs {
     /// linked in-process (identical results, no FMU needed).
     #[arg(long, value_enum, default_value = "fmu")]
     controller: ControllerKind,
-    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
-    #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
-    fmu: PathBuf,
+    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`); default: $PARCEL_LIFT_FMU,
+    /// else target/fmu/… in the working directory, else beside the binary.
+    #[arg(long)]
+    fmu: Option<PathBuf>,
+    /// Datasheet velocity limits: `report` (the thesis's runs, which break them) or `enforce`
+    /// (a safety stop ends the episode, failure `velocity_limit`).
+    #[arg(long, value_enum, default_value = "report")]
+    limits: LimitMode,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -202,23 +211,49 @@ struct RunArgs {
     #[arg(long, value_enum)]
     preset: Option<Preset>,
     /// Parcel mass (kg).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     mass: Option<f64>,
     /// Parcel size (m): one value for a cube, or x,y,z.
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     size: Option<Vec<f64>>,
     /// Parcel centre-of-mass offset from its centre (m): x,y,z.
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     com: Option<Vec<f64>>,
     /// Parcel start x (m); it is picked at (x, -0.4).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     start_x: Option<f64>,
     /// Duration of the pick-to-place trajectory (s).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     duration: Option<f64>,
-    /// Friction coefficient between fingertip and parcel.
-    #[arg(long, allow_negative_numbers = true)]
+    /// The world's friction coefficient between fingertip and parcel (`scene.mu`).
+    #[arg(long, allow_hyphen_values = true)]
     mu: Option<f64>,
+    /// The world's torsional friction between fingertip and parcel, m (`scene.torsional_friction`).
+    #[arg(long, allow_hyphen_values = true)]
+    mu_torsion: Option<f64>,
+    /// The friction coefficient the controller believes (`controller.force_closure.mu`;
+    /// default 0.8, the working set's nominal value, whatever the world's is).
+    #[arg(long, allow_hyphen_values = true)]
+    controller_mu: Option<f64>,
+    /// The torsional friction the controller believes, m (`controller.force_closure.mu_torsion`;
+    /// default 0.02, the nominal soft pad's).
+    #[arg(long, allow_hyphen_values = true)]
+    controller_mu_torsion: Option<f64>,
+    /// The parcel size the controller believes (m): one value or x,y,z (`parcel_size_belief`;
+    /// default: perception measures the truth).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    controller_size: Option<Vec<f64>>,
+    /// Datasheet velocity limits: `enforce` (a safety stop ends the episode, failure
+    /// `velocity_limit`) or `report` (only the maxima; the scenario's `limits`, default report).
+    #[arg(long, value_enum)]
+    limits: Option<LimitMode>,
+    /// Sensors between the plant and the controller: `off` (the truth) or `nominal` (2 mm, 1°,
+    /// 30 Hz, 2 steps of latency, 1 N); default the scenario's `[sensors]`, off.
+    #[arg(long, value_enum)]
+    sensor_noise: Option<SensorNoise>,
+    /// Seed of the sensor noise (`sensors.seed`).
+    #[arg(long, allow_hyphen_values = true)]
+    seed: Option<u64>,
     /// Adaptive mass estimation in the model (eqs. 3.40–3.41).
     #[arg(long, value_enum)]
     adaptive: Option<OnOff>,
@@ -230,7 +265,7 @@ struct RunArgs {
     chain: Option<Chain>,
     /// Control (communication) rate (Hz); the thesis's is 240. The physics timestep (1/960 s)
     /// must divide the control step.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     control_rate: Option<f64>,
     /// Output folder.
     #[arg(long, default_value = "out/run")]
@@ -245,9 +280,10 @@ struct RunArgs {
     /// Which physics engine the episode runs on.
     #[arg(long, value_enum, default_value_t = PlantKind::Mujoco)]
     plant: PlantKind,
-    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
-    #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
-    fmu: PathBuf,
+    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`); default: $PARCEL_LIFT_FMU,
+    /// else target/fmu/… in the working directory, else beside the binary.
+    #[arg(long)]
+    fmu: Option<PathBuf>,
 }
 
 // Errors of the user's input: exit code 2.
@@ -282,11 +318,9 @@ fn bench(args: BenchArgs) -> Result<()> {
     if let Some(cells) = args.memory_grid {
         return run_memory_grid(cells, &args.out);
     }
-    if !args.fmu.is_file() {
-        bail!(InputError(format!("no FMU at {}: build it with `cargo xtask fmu` (or pass --fmu PATH)", args.fmu.display())));
-    }
+    let fmu = locate_fmu(args.fmu.as_deref())?;
     let exe = std::env::current_exe().context("the path of this program")?;
-    let report = run_bench(&BenchOptions { repeats: args.repeats as usize, fmu: args.fmu, exe })?;
+    let report = run_bench(&BenchOptions { repeats: args.repeats as usize, fmu, exe })?;
     print!("{report}");
     if let Some(path) = args.report {
         let doc = format!(
@@ -301,14 +335,23 @@ fn bench(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_scenario(path: Option<&PathBuf>) -> Result<Scenario> {
-    let Some(path) = path else { return Ok(Scenario::default()) };
+fn load_scenario(path: Option<&PathBuf>) -> Result<ScenarioFile> {
+    let Some(path) = path else { return Ok(ScenarioFile::default()) };
     let text = std::fs::read_to_string(path).map_err(|e| InputError(format!("cannot read {}: {e}", path.display())))?;
-    toml::from_str(&text).map_err(|e| InputError(format!("{}: {e}", path.display())).into())
+    ScenarioFile::parse(&text).map_err(|e| InputError(format!("{}: {e}", path.display())).into())
+}
+
+fn cube_or_box(flag: &str, v: &[f64]) -> Result<[f64; 3]> {
+    match v {
+        [a] => Ok([*a; 3]),
+        [x, y, z] => Ok([*x, *y, *z]),
+        _ => bail!(InputError(format!("{flag} takes one value or three (x,y,z)"))),
+    }
 }
 
 fn scenario_from(args: &RunArgs) -> Result<Scenario> {
-    let mut sc = load_scenario(args.scenario.as_ref())?;
+    let mut file = load_scenario(args.scenario.as_ref())?;
+    let sc = &mut file.scenario;
     if let Some(Preset::Thesis) = args.preset {
         sc.controller = Params::thesis();
     }
@@ -316,11 +359,8 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
     if let Some(m) = args.mass {
         s.parcel_mass = m;
     }
-    match args.size.as_deref() {
-        None => {}
-        Some([a]) => s.parcel_size = [*a; 3],
-        Some([x, y, z]) => s.parcel_size = [*x, *y, *z],
-        Some(_) => bail!(InputError("--size takes one value or three (x,y,z)".into())),
+    if let Some(v) = &args.size {
+        s.parcel_size = cube_or_box("--size", v)?;
     }
     match args.com.as_deref() {
         None => {}
@@ -333,7 +373,28 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
     if let Some(mu) = args.mu {
         s.mu = mu;
     }
+    if let Some(mu) = args.mu_torsion {
+        s.torsional_friction = mu;
+    }
+    if let Some(v) = &args.controller_size {
+        sc.parcel_size_belief = Some(cube_or_box("--controller-size", v)?);
+    }
+    if let Some(mode) = args.limits {
+        sc.limits = mode;
+    }
+    if let Some(noise) = args.sensor_noise {
+        sc.sensors = SensorSpec::named(noise, sc.sensors.seed);
+    }
+    if let Some(seed) = args.seed {
+        sc.sensors.seed = seed;
+    }
     let c = &mut sc.controller;
+    if let Some(mu) = args.controller_mu {
+        c.force_closure.mu = mu;
+    }
+    if let Some(mu) = args.controller_mu_torsion {
+        c.force_closure.mu_torsion = mu;
+    }
     if let Some(d) = args.duration {
         c.trajectory.duration = d;
     }
@@ -358,8 +419,9 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
         }
         c.control_step = 1.0 / rate;
     }
-    let sc = sc.consistent();
+    let sc = file.resolve().map_err(InputError)?;
     sc.scene.validate().map_err(|e| InputError(e.to_string()))?;
+    sc.sensors.validate().map_err(InputError)?;
     sc.controller.validate().map_err(|e| InputError(e.to_string()))?;
     plant_api::substeps(sc.controller.control_step, sc.scene.timestep).map_err(|_| {
         InputError(format!(
@@ -374,7 +436,8 @@ fn run(args: RunArgs) -> Result<()> {
     let scenario = scenario_from(&args)?;
     // The native controller's checks first: bad parameters are input errors (exit 2) either way.
     let controller = Controller::new(scenario.controller).map_err(|e| InputError(e.to_string()))?;
-    let mut backend = controller_backend(&args.controller, &args.fmu, controller)?;
+    let fmu = if args.controller == ControllerKind::Fmu { locate_fmu(args.fmu.as_deref())? } else { PathBuf::new() };
+    let mut backend = controller_backend(&args.controller, &fmu, controller)?;
     let mut plant = new_plant(args.plant, &scenario.scene).map_err(|e| InputError(e.to_string()))?;
     let episode = run_episode(plant.as_mut(), backend.as_mut(), &scenario)?;
     write_episode(&args.out, &episode)?;
@@ -396,6 +459,12 @@ fn run(args: RunArgs) -> Result<()> {
         if let Some(f) = &s.failure {
             println!("failure: {f}");
         }
+        if let Some(v) = &s.velocity_stop {
+            println!(
+                "safety stop: arm {} {} at {:.3} rad/s (limit {:.3}) at t = {:.3} s",
+                v.arm, v.joint, v.velocity_rad_s, v.limit_rad_s, v.time_s
+            );
+        }
         println!("wrote {}/timeseries.csv, summary.json and tracking.png", args.out.display());
     }
     Ok(())
@@ -413,10 +482,9 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         ExperimentName::Figures => parcel_lift::figures::FIGURES.to_vec(),
         other => vec![other.name()],
     };
-    if args.controller == ControllerKind::Fmu && !args.fmu.is_file() {
-        bail!(InputError(format!("no FMU at {}: build it with `cargo xtask fmu` (or pass --controller native)", args.fmu.display())));
-    }
-    parcel_lift::experiments::use_controller(args.controller, &args.fmu)?;
+    let fmu = if args.controller == ControllerKind::Fmu { locate_fmu(args.fmu.as_deref())? } else { PathBuf::new() };
+    parcel_lift::experiments::use_controller(args.controller, &fmu)?;
+    parcel_lift::experiments::use_limits(args.limits)?;
     let sections = run_experiments(&names, &args.out, jobs, args.resume)?;
     for s in &sections {
         println!("\n## {}\n\n{}", s.name, s.body);
@@ -430,7 +498,7 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
 }
 
 fn write_scene(scenario: Option<PathBuf>, out: PathBuf, cosim_json: Option<PathBuf>) -> Result<()> {
-    let sc = load_scenario(scenario.as_ref())?.consistent();
+    let sc = load_scenario(scenario.as_ref())?.resolve().map_err(InputError)?;
     mujoco_plant::write_scene_xml(&sc.scene, &out).map_err(|e| InputError(e.to_string()))?;
     println!("wrote {}", out.display());
     if let Some(path) = cosim_json {

@@ -8,6 +8,9 @@ use controller_fmu::control::{Controller, Failure, Inputs, Outputs, Params, Phas
 use plant_api::{Actuation, Plant, SceneSpec, Sensors};
 use serde::{Deserialize, Serialize};
 
+use crate::limits::{LimitMode, VelocityStop, first_velocity_violation, torque_saturation_time};
+use crate::sensors::{SensorModel, SensorSpec};
+
 /// A controller the master can step: the native rlib in-process, or (later) the FMU.
 pub trait ControllerBackend {
     /// One communication step of length `h` at `inputs.time`.
@@ -27,7 +30,9 @@ impl ControllerBackend for NativeBackend {
     }
 }
 
-/// One scenario: the scene the plant builds and the parameters the controller runs with.
+/// One scenario: the scene the plant builds (the truth), the parameters the controller runs
+/// with (its beliefs: μ, μ_t, squeeze mass, …, nominal by default and never copied from the
+/// scene), the sensors between them and how the datasheet limits are applied.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Scenario {
@@ -37,29 +42,52 @@ pub struct Scenario {
     pub place_xy: [f64; 2],
     /// Simulated time after the scheduled end of the episode (s).
     pub settle_time: f64,
+    /// The parcel size the controller believes (m). Absent: perception measures it, so the
+    /// belief is the scene's `parcel_size` (the thesis's setting).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub parcel_size_belief: Option<[f64; 3]>,
+    /// What a joint faster than its datasheet velocity does to the episode.
+    pub limits: LimitMode,
+    /// The sensor model between the plant and the controller (default: off, the truth).
+    pub sensors: SensorSpec,
 }
 
 impl Default for Scenario {
     fn default() -> Self {
-        Self { scene: SceneSpec::default(), controller: Params::default(), place_xy: [0.0, 0.4], settle_time: 0.2 }
-            .consistent()
+        Self {
+            scene: SceneSpec::default(),
+            controller: Params::default(),
+            place_xy: [0.0, 0.4],
+            settle_time: 0.2,
+            parcel_size_belief: None,
+            limits: LimitMode::default(),
+            sensors: SensorSpec::default(),
+        }
+        .consistent()
     }
 }
 
 impl Scenario {
-    /// Make the controller's view of the world agree with the scene: parcel size, pick and
-    /// place on the floor, fingertip radius, base spacing, gravity, μ and μ_t.
+    /// Derive what the controller shares with the cell, each from its one source: the pick at
+    /// the scene's `parcel_start_xy` and the place at `place_xy`, both with the parcel resting on
+    /// the floor (centre at half the believed height); the fingertip radius, the base spacing
+    /// and gravity from the scene (geometry of the cell, not perception); and the believed parcel
+    /// size from perception ([`Scenario::parcel_size_belief`], else the truth). The beliefs
+    /// (μ, μ_t, squeeze mass, …) are left as they are.
     pub fn consistent(mut self) -> Self {
         let s = &self.scene;
-        let pick = s.parcel_start_xy;
-        let mut c = self.controller.with_parcel_on_floor(s.parcel_size, pick, self.place_xy);
+        let size = self.believed_parcel_size();
+        let mut c = self.controller.with_parcel_on_floor(size, s.parcel_start_xy, self.place_xy);
         c.fingertip_radius = s.fingertip_radius;
         c.base_half_spacing = s.base_half_spacing;
         c.gravity = s.gravity;
-        c.force_closure.mu = s.mu;
-        c.force_closure.mu_torsion = s.torsional_friction;
         self.controller = c;
         self
+    }
+
+    /// The parcel size perception gives the controller (m).
+    pub fn believed_parcel_size(&self) -> [f64; 3] {
+        self.parcel_size_belief.unwrap_or(self.scene.parcel_size)
     }
 
     /// Total simulated time of the episode (s).
@@ -105,6 +133,66 @@ pub struct Summary {
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub real_time_factor: f64,
+    /// How the velocity limits were applied.
+    #[serde(default)]
+    pub limits: LimitMode,
+    /// The safety stop that ended the episode (`failure = "velocity_limit"`), if any.
+    #[serde(default)]
+    pub velocity_stop: Option<VelocityStop>,
+    /// Time each joint's torque was clipped at the datasheet (s), `[arm][joint]`.
+    #[serde(default)]
+    pub torque_saturated_s: [[f64; 7]; 2],
+    /// The truth the plant simulated.
+    #[serde(default)]
+    pub world: World,
+    /// What the controller believed.
+    #[serde(default)]
+    pub belief: Belief,
+    /// The sensor model (all zeros: off).
+    #[serde(default)]
+    pub sensors: SensorSpec,
+}
+
+/// The world's values that the controller has beliefs about.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    pub mu: f64,
+    /// Torsional friction μ_t (m).
+    pub mu_torsion_m: f64,
+    pub parcel_size_m: [f64; 3],
+    pub parcel_mass_kg: f64,
+    pub parcel_com_offset_m: [f64; 3],
+}
+
+/// The controller's beliefs about the world.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Belief {
+    pub mu: f64,
+    /// Torsional friction μ_t (m).
+    pub mu_torsion_m: f64,
+    pub parcel_size_m: [f64; 3],
+    /// The mass the squeeze (eq. 3.4) assumes until the estimate is trusted (kg).
+    pub squeeze_mass_kg: f64,
+}
+
+/// Why an episode failed, as the master sees it: the controller's own verdict, the cabinet's
+/// velocity stop, or time running out before the controller was done.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EpisodeFailure {
+    Controller(Failure),
+    VelocityLimit(VelocityStop),
+    Incomplete,
+}
+
+impl EpisodeFailure {
+    /// Snake-case name (the summary's `failure`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            EpisodeFailure::Controller(f) => f.name(),
+            EpisodeFailure::VelocityLimit(_) => "velocity_limit",
+            EpisodeFailure::Incomplete => "incomplete",
+        }
+    }
 }
 
 /// An episode's record.
@@ -125,18 +213,24 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     let steps = (scenario.duration() / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
+    let mut sensor_model = SensorModel::new(&scenario.sensors, h);
+    let limits = velocity_limits();
+    let mut stop = None;
     for _ in 0..=steps {
         let sensors = plant.sense();
-        let inputs = inputs_from(&sensors);
+        let inputs = sensor_model.inputs(&sensors);
         backend.step(&inputs, h, &mut outputs).context("controller step")?;
+        if scenario.limits == LimitMode::Enforce {
+            stop = first_velocity_violation(&sensors.qd, &limits, sensors.time);
+        }
         samples.push(Sample { inputs, outputs, sensors });
-        if outputs.failure.is_some() {
+        if stop.is_some() || outputs.failure.is_some() {
             break;
         }
         plant.apply(&Actuation { tau: outputs.tau });
         plant.step(h).with_context(|| format!("plant step at t = {:.4} s", inputs.time))?;
     }
-    let summary = summarize(&samples, scenario, wall.elapsed().as_secs_f64());
+    let summary = summarize(&samples, scenario, stop, wall.elapsed().as_secs_f64());
     Ok(Episode { samples, summary })
 }
 
@@ -172,21 +266,26 @@ fn joint_limits() -> ([f64; 7], [f64; 7]) {
     })
 }
 
-fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summary {
+// Measured against the plant's truth (`sensors`), not what the sensor model let the controller see.
+fn summarize(samples: &[Sample], scenario: &Scenario, stop: Option<VelocityStop>, wall_time_s: f64) -> Summary {
     let last = samples.last().expect("an episode has at least one sample");
     let place = scenario.controller.trajectory.place;
-    let final_error = dist(&last.inputs.parcel_position, &place);
-    let failure = last.outputs.failure;
+    let final_error = dist(&last.sensors.parcel_position, &place);
     let reached_done = last.outputs.phase == Phase::Done;
+    let failure = match (&stop, last.outputs.failure) {
+        (Some(s), _) => Some(EpisodeFailure::VelocityLimit(s.clone())),
+        (None, Some(f)) => Some(EpisodeFailure::Controller(f)),
+        (None, None) => (!reached_done).then_some(EpisodeFailure::Incomplete),
+    };
     let tolerance = scenario.controller.failure.place_tolerance;
 
     let carry: Vec<&Sample> = samples.iter().filter(|s| s.outputs.phase == Phase::Carry).collect();
-    let mse = mean(carry.iter().map(|s| dist(&s.inputs.parcel_position, &s.outputs.parcel_desired).powi(2)));
+    let mse = mean(carry.iter().map(|s| dist(&s.sensors.parcel_position, &s.outputs.parcel_desired).powi(2)));
     let middle = if carry.len() >= 4 { &carry[carry.len() / 4..3 * carry.len() / 4] } else { &carry[..] };
     let mass_estimate = mean(middle.iter().map(|s| s.outputs.mass_estimate));
     let force_error = middle
         .iter()
-        .flat_map(|s| (0..2).map(|a| (s.inputs.normal_force[a] - s.outputs.force_desired[a]).abs() / s.outputs.force_desired[a]))
+        .flat_map(|s| (0..2).map(|a| (s.sensors.fingertip_normal_force[a] - s.outputs.force_desired[a]).abs() / s.outputs.force_desired[a]))
         .fold(0.0, f64::max);
 
     let mut max_v = [[0.0f64; 7]; 2];
@@ -194,16 +293,17 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
     for s in samples {
         for a in 0..2 {
             for j in 0..7 {
-                max_v[a][j] = max_v[a][j].max(s.inputs.qd[a][j].abs());
+                max_v[a][j] = max_v[a][j].max(s.sensors.qd[a][j].abs());
                 max_t[a][j] = max_t[a][j].max(s.outputs.tau[a][j].abs());
             }
         }
     }
     let exceeds = |m: &[[f64; 7]; 2], lim: &[f64; 7]| m.iter().any(|arm| arm.iter().zip(lim).any(|(v, l)| v > l));
     let sim_time = last.inputs.time;
+    let (s, c) = (&scenario.scene, &scenario.controller);
     Summary {
-        success: failure.is_none() && reached_done && final_error <= tolerance,
-        failure: failure.map(|f: Failure| f.name().to_string()).or_else(|| (!reached_done).then(|| "incomplete".to_string())),
+        success: failure.is_none() && final_error <= tolerance,
+        failure: failure.map(|f| f.name().to_string()),
         final_position_error_m: final_error,
         position_mse_m2: mse,
         mass_true_kg: scenario.scene.parcel_mass,
@@ -219,6 +319,23 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
         sim_time_s: sim_time,
         wall_time_s,
         real_time_factor: if wall_time_s > 0.0 { sim_time / wall_time_s } else { f64::INFINITY },
+        limits: scenario.limits,
+        velocity_stop: stop,
+        torque_saturated_s: torque_saturation_time(samples.iter().map(|x| &x.sensors.tau_clipped), c.control_step),
+        world: World {
+            mu: s.mu,
+            mu_torsion_m: s.torsional_friction,
+            parcel_size_m: s.parcel_size,
+            parcel_mass_kg: s.parcel_mass,
+            parcel_com_offset_m: s.parcel_com_offset,
+        },
+        belief: Belief {
+            mu: c.force_closure.mu,
+            mu_torsion_m: c.force_closure.mu_torsion,
+            parcel_size_m: c.parcel_size,
+            squeeze_mass_kg: c.squeeze_mass_kg,
+        },
+        sensors: scenario.sensors,
     }
 }
 
@@ -226,8 +343,8 @@ fn summarize(samples: &[Sample], scenario: &Scenario, wall_time_s: f64) -> Summa
 /// orientation (the same measure as the controller's spin loop).
 fn max_parcel_spin(carry: &[&Sample]) -> f64 {
     let Some(first) = carry.first() else { return 0.0 };
-    let reference = first.inputs.parcel_quat;
-    carry.iter().map(|s| controller_fmu::control::controller::spin_about_x(&reference, &s.inputs.parcel_quat).abs()).fold(0.0, f64::max)
+    let reference = first.sensors.parcel_quat;
+    carry.iter().map(|s| controller_fmu::control::controller::spin_about_x(&reference, &s.sensors.parcel_quat).abs()).fold(0.0, f64::max)
 }
 
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {

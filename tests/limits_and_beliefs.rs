@@ -1,0 +1,94 @@
+//! The master's datasheet limits and the world/belief split, on whole (short) episodes on the
+//! MuJoCo plant: a joint driven past its velocity limit is a safety stop under `enforce` and
+//! only a report under `report`; a belief that differs from the truth is kept and reported.
+
+use anyhow::Result;
+use controller_fmu::control::{Controller, Inputs, Outputs};
+use mujoco_plant::MujocoPlant;
+use parcel_lift::limits::LimitMode;
+use parcel_lift::master::{ControllerBackend, Episode, NativeBackend, Scenario, run_episode, velocity_limits};
+use parcel_lift::sensors::{SensorNoise, SensorSpec};
+
+/// The controller, with arm 1's A1 driven at its full torque from 0.5 to 0.55 s: it spins up
+/// past its datasheet velocity whatever the controller plans, and is caught again after.
+struct SpinA1(NativeBackend);
+
+impl ControllerBackend for SpinA1 {
+    fn step(&mut self, inputs: &Inputs, h: f64, outputs: &mut Outputs) -> Result<()> {
+        self.0.step(inputs, h, outputs)?;
+        if (0.5..0.55).contains(&inputs.time) {
+            outputs.tau[0][0] = 400.0;
+        }
+        Ok(())
+    }
+}
+
+/// The default parcel with a short schedule after the move to the pre-grasp (3.3 s simulated).
+fn short_scenario() -> Scenario {
+    let mut sc = Scenario::default();
+    let s = &mut sc.controller.schedule;
+    (s.approach_duration, s.squeeze_duration, s.release_duration, s.retreat_duration) = (0.2, 0.2, 0.1, 0.1);
+    sc.controller.trajectory.duration = 0.1;
+    sc.settle_time = 0.0;
+    sc.consistent()
+}
+
+fn run(sc: &Scenario, spin: bool) -> Episode {
+    let native = NativeBackend(Controller::new(sc.controller).expect("valid parameters"));
+    let mut plant = MujocoPlant::new(&sc.scene).expect("valid scene");
+    if spin {
+        run_episode(&mut plant, &mut SpinA1(native), sc).expect("episode runs")
+    } else {
+        run_episode(&mut plant, &mut { native }, sc).expect("episode runs")
+    }
+}
+
+#[test]
+fn a_joint_past_its_velocity_limit_stops_the_episode_under_enforce_only() {
+    let limit = velocity_limits()[0];
+    let enforce = run(&Scenario { limits: LimitMode::Enforce, ..short_scenario() }, true);
+    let s = &enforce.summary;
+    assert_eq!(s.failure.as_deref(), Some("velocity_limit"), "{s:#?}");
+    assert!(!s.success);
+    let stop = s.velocity_stop.as_ref().expect("the stop is described");
+    assert_eq!((stop.arm, stop.joint.as_str(), stop.limit_rad_s), (1, "A1", limit));
+    assert!(stop.velocity_rad_s > limit && stop.time_s > 0.5 && stop.time_s < 0.55, "{stop:?}");
+    // It stopped at once: the last sample is the one over the limit, the one before is not.
+    let last = enforce.samples.last().unwrap();
+    assert_eq!(last.sensors.time, stop.time_s);
+    assert!(enforce.samples[enforce.samples.len() - 2].sensors.qd[0][0].abs() <= limit);
+    assert!(stop.time_s < short_scenario().duration() - 0.1, "stopped at {} s", stop.time_s);
+
+    let report = run(&Scenario { limits: LimitMode::Report, ..short_scenario() }, true);
+    let r = &report.summary;
+    assert_ne!(r.failure.as_deref(), Some("velocity_limit"), "{r:#?}");
+    assert!(r.velocity_stop.is_none() && r.velocity_limit_exceeded);
+    assert!(r.max_joint_velocity_rad_s[0][0] > stop.velocity_rad_s);
+    assert!(report.samples.len() > enforce.samples.len());
+    // 400 N·m is clipped at A1's 320 for the 0.05 s it is asked for (12 steps at 240 Hz), and
+    // the controller's recovery saturates it for longer.
+    assert!(r.torque_saturated_s[0][0] >= 0.05 - 1e-9, "{:?}", r.torque_saturated_s);
+}
+
+#[test]
+fn the_summary_lists_world_and_belief_and_the_sensors_change_what_the_controller_sees() {
+    let mut sc = short_scenario();
+    sc.scene.mu = 1.0;
+    sc.controller.force_closure.mu = 0.6;
+    sc.scene.torsional_friction = 0.01;
+    sc.parcel_size_belief = Some([0.21, 0.2, 0.2]);
+    let sc = sc.consistent();
+    let clean = run(&sc, false);
+    let s = &clean.summary;
+    assert_eq!((s.world.mu, s.belief.mu), (1.0, 0.6));
+    assert_eq!((s.world.mu_torsion_m, s.belief.mu_torsion_m), (0.01, 0.02));
+    assert_eq!((s.world.parcel_size_m, s.belief.parcel_size_m), ([0.2; 3], [0.21, 0.2, 0.2]));
+    assert_eq!(s.belief.squeeze_mass_kg, 8.0);
+    assert!(clean.samples.iter().all(|x| x.inputs.parcel_position == x.sensors.parcel_position));
+
+    let noisy = run(&Scenario { sensors: SensorSpec::named(SensorNoise::Nominal, 5), ..sc.clone() }, false);
+    let seen: Vec<f64> = noisy.samples.iter().map(|x| x.inputs.parcel_position[0] - x.sensors.parcel_position[0]).collect();
+    let rms = (seen.iter().map(|d| d * d).sum::<f64>() / seen.len() as f64).sqrt();
+    assert!(rms > 0.001 && rms < 0.01, "pose error seen by the controller {rms} m");
+    assert_eq!(noisy.summary.sensors.position_sigma_m, 0.002);
+}
