@@ -51,6 +51,23 @@ fn a_conflicting_pair_is_refused_naming_both_keys() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A short schedule: the point of the runs below is what they read and write, not the lift.
+const SHORT: &str = "settle_time = 0.0\n[controller.schedule]\npregrasp_duration = 0.1\napproach_duration = 0.05\n\
+                     squeeze_duration = 0.05\nrelease_duration = 0.05\nretreat_duration = 0.05\n\
+                     [controller.trajectory]\nduration = 0.05\n";
+
+#[test]
+fn a_belief_in_the_scenario_file_is_kept_and_reported_beside_the_world() {
+    let dir = temp_dir("belief");
+    std::fs::write(dir.join("s.toml"), format!("{SHORT}[controller.force_closure]\nmu = 0.6\n")).unwrap();
+    let o = parcel_lift(&dir, &["run", "--controller", "native", "--scenario", "s.toml", "--mu", "1.1", "--controller-mu-torsion", "0.015", "--out", "out"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("out/summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["world"]["mu"].as_f64(), summary["belief"]["mu"].as_f64()), (Some(1.1), Some(0.6)), "{summary}");
+    assert_eq!((summary["world"]["mu_torsion_m"].as_f64(), summary["belief"]["mu_torsion_m"].as_f64()), (Some(0.02), Some(0.015)));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn the_fmu_is_found_beside_the_binary_from_any_directory() {
     let dir = temp_dir("fmu");
@@ -71,13 +88,7 @@ fn the_fmu_is_found_beside_the_binary_from_any_directory() {
         assert!(support::built_fmu("the_fmu_is_found_beside_the_binary_from_any_directory").is_none(), "the FMU is not at {}", beside.display());
         return;
     }
-    // A short schedule: the point is that the FMU loads and steps, not the lift.
-    std::fs::write(
-        dir.join("short.toml"),
-        "settle_time = 0.0\n[controller.schedule]\npregrasp_duration = 0.1\napproach_duration = 0.05\nsqueeze_duration = 0.05\n\
-         release_duration = 0.05\nretreat_duration = 0.05\n[controller.trajectory]\nduration = 0.05\n",
-    )
-    .unwrap();
+    std::fs::write(dir.join("short.toml"), SHORT).unwrap();
     let o = parcel_lift(&dir, &["run", "--scenario", "short.toml", "--out", "out", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("out/summary.json")).unwrap()).unwrap();
