@@ -157,6 +157,14 @@ mod tests {
     }
 
     #[test]
+    fn the_limits_and_sensors_are_read_from_the_file() {
+        let sc = resolve("limits = \"enforce\"\n[sensors]\nseed = 4\npose_rate_hz = 30.0\n").unwrap();
+        assert_eq!(sc.limits, crate::limits::LimitMode::Enforce);
+        assert_eq!((sc.sensors.seed, sc.sensors.pose_rate_hz, sc.sensors.position_sigma_m), (4, 30.0, 0.0));
+        assert!(ScenarioFile::parse("[sensors]\nrate = 30.0\n").unwrap_err().contains("rate"));
+    }
+
+    #[test]
     fn a_flag_after_the_file_can_make_a_conflict() {
         let mut f = ScenarioFile::parse("[controller.trajectory]\npick = [0.0, -0.4, 0.1]\n").unwrap();
         f.scenario.scene.parcel_start_xy[0] = 0.1; // --start-x 0.1

@@ -77,12 +77,18 @@ impl SensorSpec {
             ("sensors.pose_rate_hz", self.pose_rate_hz),
             ("sensors.force_sigma_n", self.force_sigma_n),
         ];
-        match fields.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
-            Some((name, v)) => Err(format!("{name} must be non-negative and finite (got {v})")),
-            None => Ok(()),
+        if let Some((name, v)) = fields.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            return Err(format!("{name} must be non-negative and finite (got {v})"));
         }
+        if self.pose_latency_steps > MAX_LATENCY_STEPS {
+            return Err(format!("sensors.pose_latency_steps must be at most {MAX_LATENCY_STEPS} (got {})", self.pose_latency_steps));
+        }
+        Ok(())
     }
 }
+
+/// Largest latency [`SensorSpec::validate`] accepts (control steps): a minute at 240 Hz.
+pub const MAX_LATENCY_STEPS: usize = 14_400;
 
 /// The sensor model of one episode.
 pub struct SensorModel {
@@ -103,7 +109,7 @@ impl SensorModel {
             spec: *spec,
             h,
             rng: ChaCha8Rng::seed_from_u64(spec.seed),
-            history: VecDeque::with_capacity(spec.pose_latency_steps + 1),
+            history: VecDeque::with_capacity(spec.pose_latency_steps.min(MAX_LATENCY_STEPS) + 1),
             held: None,
             step: 0,
         }
@@ -233,6 +239,8 @@ mod tests {
         assert!(bad.validate().unwrap_err().contains("sensors.orientation_sigma_rad"));
         let bad = SensorSpec { pose_rate_hz: f64::NAN, ..SensorSpec::default() };
         assert!(bad.validate().unwrap_err().contains("sensors.pose_rate_hz"));
+        let bad = SensorSpec { pose_latency_steps: usize::MAX, ..SensorSpec::default() };
+        assert!(bad.validate().unwrap_err().contains("sensors.pose_latency_steps"));
         SensorSpec::named(SensorNoise::Nominal, 0).validate().unwrap();
     }
 }
