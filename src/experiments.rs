@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
-use crate::limits::LimitMode;
+use crate::limits::{LimitMode, VelocityStop};
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plants::{PlantKind, new_plant};
 use crate::plot::{PALETTE, Panel, Series, write_png};
@@ -144,6 +144,9 @@ pub struct CellResult {
     pub max_parcel_spin_rad: f64,
     /// Largest squeeze commanded (N).
     pub max_internal_force_n: f64,
+    /// The safety stop that ended the cell under `--limits enforce`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_stop: Option<VelocityStop>,
 }
 
 /// The scenario of a robustness cell.
@@ -215,6 +218,7 @@ fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {
         max_slip_m: f64::NAN,
         max_parcel_spin_rad: f64::NAN,
         max_internal_force_n: f64::NAN,
+        velocity_stop: None,
     }
 }
 
@@ -229,6 +233,7 @@ fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
         max_slip_m: s.max_slip_m,
         max_parcel_spin_rad: s.max_parcel_spin_rad,
         max_internal_force_n: s.max_internal_force_n,
+        velocity_stop: s.velocity_stop.clone(),
         ..empty_result(index, c, v)
     }
 }
@@ -411,6 +416,9 @@ pub fn grid_markdown(results: &[CellResult]) -> String {
             md += &match r {
                 None => " – |".to_string(),
                 Some(r) if r.success => format!(" ✓ {:.1} mm |", 1e3 * r.final_position_error_m),
+                Some(CellResult { velocity_stop: Some(v), .. }) => {
+                    format!(" ✗ velocity_limit (arm {} {} {:.3} > {:.3} rad/s at {:.2} s) |", v.arm, v.joint, v.velocity_rad_s, v.limit_rad_s, v.time_s)
+                }
                 Some(r) => format!(" ✗ {} |", short_reason(r.failure.as_deref())),
             };
         }
