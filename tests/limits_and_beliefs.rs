@@ -92,3 +92,29 @@ fn the_summary_lists_world_and_belief_and_the_sensors_change_what_the_controller
     assert!(rms > 0.001 && rms < 0.01, "pose error seen by the controller {rms} m");
     assert_eq!(noisy.summary.sensors.position_sigma_m, 0.002);
 }
+
+#[test]
+fn a_cell_stopped_at_a_velocity_limit_says_which_joint_in_its_table() {
+    use parcel_lift::experiments::{CellResult, TABLE_4_3, Variant, grid_markdown};
+    use parcel_lift::limits::VelocityStop;
+    let stop = VelocityStop { arm: 2, joint: "A1".into(), velocity_rad_s: 1.4848, limit_rad_s: 1.4835, time_s: 5.2875 };
+    let result = CellResult {
+        index: 2,
+        variant: Variant::GRID[0],
+        cell: TABLE_4_3[2],
+        success: false,
+        failure: Some("velocity_limit".into()),
+        final_position_error_m: 0.5,
+        position_mse_m2: 1e-4,
+        mass_estimate_kg: 2.5,
+        max_slip_m: 0.006,
+        max_parcel_spin_rad: 0.0,
+        max_internal_force_n: 160.0,
+        velocity_stop: Some(stop),
+    };
+    let md = grid_markdown(&[result.clone()]);
+    assert!(md.contains("✗ velocity_limit (arm 2 A1 1.485 > 1.484 rad/s at 5.29 s)"), "{md}");
+    // Without a stop, the cell's JSON has no velocity_stop key (the report mode's files are unchanged).
+    let plain = CellResult { velocity_stop: None, failure: Some("slipped".into()), ..result };
+    assert!(!serde_json::to_string(&plain).unwrap().contains("velocity_stop"));
+}
