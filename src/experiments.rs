@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
+use crate::limits::{LimitMode, VelocityStop};
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plants::{PlantKind, new_plant};
 use crate::plot::{PALETTE, Panel, Series, write_png};
@@ -149,6 +150,9 @@ pub struct CellResult {
     /// Largest squeeze commanded (N).
     #[serde(deserialize_with = "nan_from_null")]
     pub max_internal_force_n: f64,
+    /// The safety stop that ended the cell under `--limits enforce`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_stop: Option<VelocityStop>,
 }
 
 /// JSON writes a NaN (the numbers of a cell that did not run) as `null`: read it back as NaN.
@@ -166,7 +170,21 @@ pub fn cell_scenario(c: &Cell, v: &Variant) -> Scenario {
     sc.controller.trajectory.duration = c.duration;
     sc.controller.force_closure.eq34 = v.eq34;
     sc.controller.estimator.adaptive = v.adaptive;
+    sc.limits = LIMITS.get().copied().unwrap_or(LimitMode::Report);
     sc.consistent()
+}
+
+/// How the experiments apply the velocity limits, chosen once per process by [`use_limits`];
+/// `report` when nothing chose: the thesis's tables are compared at its own durations, which
+/// break the limits.
+static LIMITS: OnceLock<LimitMode> = OnceLock::new();
+
+/// Apply the velocity limits to every experiment's episodes as `mode`.
+///
+/// # Errors
+/// If a mode was already chosen in this process.
+pub fn use_limits(mode: LimitMode) -> Result<()> {
+    LIMITS.set(mode).map_err(|_| anyhow::anyhow!("the experiments' limit mode was already chosen"))
 }
 
 /// The controller the experiments' episodes step against, chosen once per process by
@@ -211,6 +229,7 @@ fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {
         max_slip_m: f64::NAN,
         max_parcel_spin_rad: f64::NAN,
         max_internal_force_n: f64::NAN,
+        velocity_stop: None,
     }
 }
 
@@ -225,6 +244,7 @@ fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
         max_slip_m: s.max_slip_m,
         max_parcel_spin_rad: s.max_parcel_spin_rad,
         max_internal_force_n: s.max_internal_force_n,
+        velocity_stop: s.velocity_stop.clone(),
         ..empty_result(index, c, v)
     }
 }
@@ -424,6 +444,9 @@ pub fn grid_markdown(results: &[CellResult]) -> String {
             md += &match r {
                 None => " – |".to_string(),
                 Some(r) if r.success => format!(" ✓ {:.1} mm |", 1e3 * r.final_position_error_m),
+                Some(CellResult { velocity_stop: Some(v), .. }) => {
+                    format!(" ✗ velocity_limit (arm {} {} {:.3} > {:.3} rad/s at {:.2} s) |", v.arm, v.joint, v.velocity_rad_s, v.limit_rad_s, v.time_s)
+                }
                 Some(r) => format!(" ✗ {} |", short_reason(r.failure.as_deref())),
             };
         }
@@ -648,14 +671,14 @@ type Change = (&'static str, &'static str, Cell, fn(&mut Scenario));
 pub const ABLATIONS: [Change; 9] = [
     ("table-4.4", "default", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |_| {}),
     ("table-4.4", "spin loop off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.spin_bandwidth = 0.0),
-    ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.scene.torsional_friction = 0.01),
+    ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| set_torsional_friction(sc, 0.01)),
     (
         "table-4.4",
         "spin loop off, torsional friction 0.01 m",
         cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true),
         |sc| {
             sc.controller.force_closure.spin_bandwidth = 0.0;
-            sc.scene.torsional_friction = 0.01;
+            set_torsional_friction(sc, 0.01);
         },
     ),
     ("table-4.3-extended", "default", cell(11.0, 0.2, C0, 0.0, 2.0, false), |_| {}),
@@ -664,6 +687,12 @@ pub const ABLATIONS: [Change; 9] = [
     ("table-4.5", "bases at ±0.9 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.9),
     ("table-4.5", "bases at ±0.82 m", cell(5.0, 0.2, C0, 0.2, 2.0, true), |sc| sc.scene.base_half_spacing = 0.82),
 ];
+
+/// A pad with torsional friction `mu_t` (m), in the world and in the controller's belief.
+fn set_torsional_friction(sc: &mut Scenario, mu_t: f64) {
+    sc.scene.torsional_friction = mu_t;
+    sc.controller.force_closure.mu_torsion = mu_t;
+}
 
 /// Run [`ABLATIONS`] into `out/ablations/`.
 ///
