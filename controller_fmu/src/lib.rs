@@ -4,3 +4,4 @@ pub mod model;
 pub mod control;
 pub mod ports;
 pub mod fmi2;
+pub mod fmi3;

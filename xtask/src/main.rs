@@ -4,7 +4,8 @@
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
 //!   Idempotent: a second run only re-checks the hash. Also makes sure libclang is there for
 //!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
-//! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
+//! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` and its FMI 3.0 twin
+//!   `parcel_lift_controller_fmi3.fmu` (see `fmu.rs`).
 //! * `bench-report`: `docs/performance.md` from `parcel-lift bench` (see `src/bench.rs`).
 //! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
 //!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
@@ -25,7 +26,9 @@ cargo xtask <task>
 Tasks:
   setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256,
           and install libclang (Debian libclang1-14) for the fmi crate if it is missing
-  fmu     build target/fmu/parcel_lift_controller.fmu
+  fmu [--fmi2 | --fmi3]
+          build target/fmu/parcel_lift_controller.fmu (FMI 2.0) and
+          target/fmu/parcel_lift_controller_fmi3.fmu (FMI 3.0), or one of them
   test    setup, build the FMU, run every test of the workspace, then the fmpy tests
   bench-report
           build the FMU and the release CLI, run `parcel-lift bench --report docs/performance.md`
@@ -36,7 +39,12 @@ fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let result = match task.as_str() {
         "setup" => setup::run().and_then(|_| libclang::run()),
-        "fmu" => fmu::run().map(|path| println!("{}", path.display())),
+        "fmu" => {
+            let args: Vec<String> = std::env::args().skip(2).collect();
+            fmu::Versions::from_args(&args)
+                .and_then(fmu::run_versions)
+                .map(|paths| paths.iter().for_each(|p| println!("{}", p.display())))
+        }
         "test" => run_tests(),
         "bench-report" => bench_report(),
         "help" | "--help" | "-h" => {

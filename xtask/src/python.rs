@@ -1,7 +1,7 @@
-//! The Python checks of the FMU: `tests/python` with pytest and fmpy, in the virtual
-//! environment `.venv` at the workspace root (created, and fmpy, numpy and pytest installed into
-//! it, on first use; libcosimpy, the Open Simulation Platform's libcosim, too), plus MuJoCo's Python bindings from the very wheel `cargo xtask setup`
-//! verified (`mujoco==3.17.0`), for the co-simulation example `examples/python/cosim_mujoco.py`.
+//! The Python checks of the FMU: `tests/python` with pytest, fmpy and libcosimpy (the Open
+//! Simulation Platform's libcosim), in the virtual environment `.venv` at the workspace root
+//! (created, and fmpy, numpy, pytest and libcosimpy installed into it, on first use), plus
+//! MuJoCo's Python bindings from the very wheel `cargo xtask setup` verified (`mujoco==3.17.0`), for the co-simulation example `examples/python/cosim_mujoco.py`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -74,6 +74,7 @@ pub fn run_tests(fmu: &Path) -> Result<()> {
         Command::new(&python)
             .args(["-m", "pytest", "-q", "tests/python"])
             .env("PARCEL_LIFT_FMU", fmu)
+            .env("PARCEL_LIFT_FMU3", crate::fmu::fmi3_path())
             .env("PARCEL_LIFT_BIN", target.join("release/parcel-lift"))
             .current_dir(workspace_root()),
         "the Python FMU tests (python -m pytest tests/python)",
