@@ -6,11 +6,13 @@
 //!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` and its FMI 3.0 twin
 //!   `parcel_lift_controller_fmi3.fmu` (see `fmu.rs`).
+//! * `cross-check`: the FMUs' files for the FMI cross-check (see `cross_check.rs`).
 //! * `bench-report`: `docs/performance.md` from `parcel-lift bench` (see `src/bench.rs`).
 //! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
 //!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
 //!   (created on first use).
 
+mod cross_check;
 mod fmu;
 mod libclang;
 mod python;
@@ -29,6 +31,9 @@ Tasks:
   fmu [--fmi2 | --fmi3]
           build target/fmu/parcel_lift_controller.fmu (FMI 2.0) and
           target/fmu/parcel_lift_controller_fmi3.fmu (FMI 3.0), or one of them
+  cross-check
+          build both FMUs and write their FMI cross-check files (M_in.csv, M_ref.csv,
+          M_ref.opt, ReadMe.md) under target/fmu/cross-check/fmus/
   test    setup, build the FMU, run every test of the workspace, then the fmpy tests
   bench-report
           build the FMU and the release CLI, run `parcel-lift bench --report docs/performance.md`
@@ -45,6 +50,7 @@ fn main() -> ExitCode {
                 .and_then(fmu::run_versions)
                 .map(|paths| paths.iter().for_each(|p| println!("{}", p.display())))
         }
+        "cross-check" => cross_check::run().map(|root| println!("{}", root.display())),
         "test" => run_tests(),
         "bench-report" => bench_report(),
         "help" | "--help" | "-h" => {
@@ -78,6 +84,8 @@ fn run_tests() -> Result<()> {
         .and_then(|_| cargo_test(&["test", "--workspace", "--doc"], &mut tally));
     println!("xtask test: {} passed, {} failed", tally.passed, tally.failed);
     result?;
+    // tests/python/test_cross_check.py checks these with fmpy.
+    cross_check::write(&[path.clone(), fmu::fmi3_path()])?;
     python::run_tests(&path)
 }
 
