@@ -42,8 +42,7 @@ const REL_TOL: f64 = 1e-6;
 fn main() -> Result<()> {
     let Some(dir) = std::env::args().nth(1).map(PathBuf::from) else { bail!("usage: cross_check DIR") };
     // The FMU's start values are Params::default(); the scene is made to agree with them.
-    let mut scenario = Scenario::default();
-    scenario.controller = Params::default();
+    let scenario = Scenario { controller: Params::default(), ..Scenario::default() };
     let mut plant = MujocoPlant::new(&scenario.scene).context("the default scene")?;
     let controller = Controller::new(scenario.controller).context("the default parameters")?;
     let episode = run_episode(&mut plant, &mut NativeBackend(controller), &scenario)?;

@@ -260,9 +260,9 @@ fn a_bad_parameter_is_refused_at_exit_initialization_naming_the_variable() {
         assert_eq!(fmi3ExitInitializationMode(f.c), fmi3Error);
     }
     assert!(f.log.contains("fmi3ExitInitializationMode: parameter trajectory.duration = -1"), "{}", f.log.text());
-    let mut code = 7;
+    let code = 7;
     // SAFETY: one value reference, one value; an enum code out of range.
-    assert_eq!(unsafe { fmi3SetInt32(f.c, &vr("chain"), 1, &mut code, 1) }, fmi3Error);
+    assert_eq!(unsafe { fmi3SetInt32(f.c, &vr("chain"), 1, &code, 1) }, fmi3Error);
 }
 
 #[test]
