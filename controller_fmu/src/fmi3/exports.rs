@@ -299,47 +299,8 @@ getter!(fmi3GetInt32, fmi3Int32);
 setter!(fmi3SetFloat64, fmi3Float64);
 setter!(fmi3SetInt32, fmi3Int32);
 
-/// `fmi3Boolean` values are bytes (see [`fmi3Boolean`]).
-///
-/// # Safety
-/// `c` an instance; `vr` `nvr` value references; `value` room for `nValues` values.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetBoolean(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, value: *mut fmi3Boolean, nValues: usize) -> fmi3Status {
-    const F: &str = "fmi3GetBoolean";
-    with_instance(c, F, mask::GET, |i| {
-        // SAFETY: as in the Float64 getter; a bool is one byte.
-        match unsafe { (slice(vr, nvr), slice_mut(value, nValues)) } {
-            (Some(vr), Some(out)) => {
-                let mut values = vec![false; out.len()];
-                let s = i.get::<bool>(F, vr, &mut values);
-                for (o, v) in out.iter_mut().zip(values) {
-                    *o = u8::from(v);
-                }
-                s
-            }
-            _ => i.error(F, "valueReferences or values is NULL"),
-        }
-    })
-}
-
-/// `fmi3Boolean` values are bytes: non-zero is true.
-///
-/// # Safety
-/// `c` an instance; `vr` `nvr` value references; `value` `nValues` values.
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetBoolean(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, value: *const fmi3Boolean, nValues: usize) -> fmi3Status {
-    const F: &str = "fmi3SetBoolean";
-    with_instance(c, F, mask::SET, |i| {
-        // SAFETY: as in the Float64 setter; a bool is one byte.
-        match unsafe { (slice(vr, nvr), slice(value, nValues)) } {
-            (Some(vr), Some(bytes)) => {
-                let values: Vec<bool> = bytes.iter().map(|&b| b != 0).collect();
-                i.set::<bool>(F, vr, &values)
-            }
-            _ => i.error(F, "valueReferences or values is NULL"),
-        }
-    })
-}
+getter!(fmi3GetBoolean, fmi3Boolean);
+setter!(fmi3SetBoolean, fmi3Boolean);
 
 // ---- getters and setters of types this FMU has no variable of ----
 

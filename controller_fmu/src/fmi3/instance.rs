@@ -105,21 +105,22 @@ impl Value for i32 {
     }
 }
 
-impl Value for bool {
+/// `fmi3Boolean`, a byte (see [`fmi3Boolean`]): non-zero is true.
+impl Value for fmi3Boolean {
     fn from_time(_: f64) -> Option<Self> {
         None
     }
     fn describe(self) -> String {
-        self.to_string()
+        (self != 0).to_string()
     }
     const TYPE: &'static str = "Boolean";
     fn get(access: &Access, d: &PortData, k: usize) -> Option<Self> {
-        if let Access::Boolean { get, .. } = access { Some(get(d, k)) } else { None }
+        if let Access::Boolean { get, .. } = access { Some(u8::from(get(d, k))) } else { None }
     }
     fn set(access: &Access, d: &mut PortData, k: usize, x: Self) -> Option<bool> {
         if let Access::Boolean { set, .. } = access {
             if let Some(set) = set {
-                set(d, k, x);
+                set(d, k, x != 0);
             }
             Some(true)
         } else {
@@ -291,49 +292,50 @@ impl Instance {
         fmi3Status::fmi3OK
     }
 
-    /// The ports of `vrs` with the number of values they hold, if they are all of type `T`
-    /// (`time` is a Float64 of one value) and hold `n_values` values together.
-    fn ports_of<T: Value>(&self, function: &str, vrs: &[fmi3ValueReference], n_values: usize) -> Result<Vec<Option<&'static Port>>, fmi3Status> {
+    /// The port of `vr` if it is of type `T` (`Ok(None)`: `time`, a Float64), else the
+    /// logged error.
+    fn port_of<T: Value>(&self, function: &str, vr: fmi3ValueReference) -> Result<Option<&'static Port>, fmi3Status> {
+        if vr == TIME_VR && T::from_time(0.0).is_some() {
+            return Ok(None);
+        }
+        match port(vr).filter(|p| T::get(&p.access, &self.data, 0).is_some()) {
+            Some(p) => Ok(Some(p)),
+            None => Err(self.error(function, &format!("value reference {vr} is not a {} variable", T::TYPE))),
+        }
+    }
+
+    /// Checks that `vrs` are all of type `T` and hold `n_values` values together (arrays count
+    /// their elements). Allocation-free, as are [`Self::get`] and [`Self::set`] when they succeed.
+    fn check_count<T: Value>(&self, function: &str, vrs: &[fmi3ValueReference], n_values: usize) -> Result<(), fmi3Status> {
         let mut total = 0;
-        let mut out = Vec::with_capacity(vrs.len());
         for &vr in vrs {
-            if vr == TIME_VR && T::from_time(0.0).is_some() {
-                out.push(None);
-                total += 1;
-                continue;
-            }
-            let p = port(vr).filter(|p| T::get(&p.access, &self.data, 0).is_some());
-            let Some(p) = p else {
-                return Err(self.error(function, &format!("value reference {vr} is not a {} variable", T::TYPE)));
-            };
-            total += p.shape.count();
-            out.push(Some(p));
+            total += self.port_of::<T>(function, vr)?.map_or(1, |p| p.shape.count());
         }
         if total != n_values {
             return Err(self.error(function, &format!("nValues = {n_values}, but the {} value references hold {total} values", vrs.len())));
         }
-        Ok(out)
+        Ok(())
     }
 
     /// A typed getter: the values of `vrs`, arrays flattened in order.
     pub fn get<T: Value>(&self, function: &str, vrs: &[fmi3ValueReference], values: &mut [T]) -> fmi3Status {
-        let ports = match self.ports_of::<T>(function, vrs, values.len()) {
-            Ok(p) => p,
-            Err(s) => return s,
-        };
+        if let Err(s) = self.check_count::<T>(function, vrs, values.len()) {
+            return s;
+        }
         let mut i = 0;
-        for p in ports {
-            match p {
-                None => {
-                    values[i] = T::from_time(self.time).expect("type checked in ports_of");
+        for &vr in vrs {
+            match self.port_of::<T>(function, vr) {
+                Ok(None) => {
+                    values[i] = T::from_time(self.time).expect("checked by port_of");
                     i += 1;
                 }
-                Some(p) => {
+                Ok(Some(p)) => {
                     for k in 0..p.shape.count() {
-                        values[i] = T::get(&p.access, &self.data, k).expect("type checked in ports_of");
+                        values[i] = T::get(&p.access, &self.data, k).expect("checked by port_of");
                         i += 1;
                     }
                 }
+                Err(s) => return s,
             }
         }
         fmi3Status::fmi3OK
@@ -341,13 +343,14 @@ impl Instance {
 
     /// A typed setter; nothing is written unless every value reference may be set now.
     pub fn set<T: Value>(&mut self, function: &str, vrs: &[fmi3ValueReference], values: &[T]) -> fmi3Status {
-        let ports = match self.ports_of::<T>(function, vrs, values.len()) {
-            Ok(p) => p,
-            Err(s) => return s,
-        };
-        for (p, &vr) in ports.iter().zip(vrs) {
-            let Some(p) = p else {
-                return self.error(function, "time (value reference 0) is the independent variable: it cannot be set");
+        if let Err(s) = self.check_count::<T>(function, vrs, values.len()) {
+            return s;
+        }
+        for &vr in vrs {
+            let p = match self.port_of::<T>(function, vr) {
+                Ok(Some(p)) => p,
+                Ok(None) => return self.error(function, "time (value reference 0) is the independent variable: it cannot be set"),
+                Err(s) => return s,
             };
             let ok = match p.causality {
                 Causality::Output => false,
@@ -363,7 +366,8 @@ impl Instance {
             }
         }
         let mut i = 0;
-        for p in ports.into_iter().flatten() {
+        for &vr in vrs {
+            let Some(p) = port(vr) else { continue };
             for k in 0..p.shape.count() {
                 if T::set(&p.access, &mut self.data, k, values[i]) == Some(false) {
                     return self.error(function, &format!("{} = {} is out of range", p.name, values[i].describe()));
