@@ -12,3 +12,4 @@ pub mod experiments;
 pub mod cross_sim;
 pub mod figures;
 pub mod report;
+pub mod video;

@@ -248,6 +248,8 @@ struct RunArgs {
     /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
     #[arg(long, default_value = parcel_lift::fmu_backend::DEFAULT_FMU)]
     fmu: PathBuf,
+    #[command(flatten)]
+    video: parcel_lift::video::VideoArgs,
 }
 
 // Errors of the user's input: exit code 2.
@@ -397,6 +399,21 @@ fn run(args: RunArgs) -> Result<()> {
             println!("failure: {f}");
         }
         println!("wrote {}/timeseries.csv, summary.json and tracking.png", args.out.display());
+    }
+    // Only when asked: no renderer, and no GL library loaded, otherwise.
+    if args.video.wanted() {
+        let r = parcel_lift::video::render_episode(&scenario, &episode, &args.video.options())?;
+        let say = |line: String| if args.json { eprintln!("{line}") } else { println!("{line}") };
+        if let Some((path, n)) = &r.video {
+            say(format!("wrote {} ({n} frames at {} fps)", path.display(), args.video.fps));
+        }
+        if let Some(dir) = &args.video.frames {
+            say(format!("wrote {} key frames into {}", r.key_frames.len(), dir.display()));
+        }
+        if let Some(path) = &r.strip {
+            say(format!("wrote {}", path.display()));
+        }
+        say(format!("rendered {} frames, {:.1} ms each", r.frames_rendered, 1e3 * r.seconds_per_frame));
     }
     Ok(())
 }

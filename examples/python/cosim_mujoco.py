@@ -23,15 +23,27 @@ same libmujoco (3.17.0) the trajectory matches the Rust harness:
 
 Prints a JSON summary (success, final parcel position and error, phase, failure code) and
 writes the parcel trajectory (time, x, y, z, phase, failure_code) as CSV.
+
+`--video FILE.mp4 [--fps N] [--size WxH] [--camera oblique|push_axis]` also films the episode
+with `mujoco.Renderer` from one of the scene's cameras, headless (`MUJOCO_GL=egl`: EGL on Mesa's
+llvmpipe, no GPU or X server), piping raw RGB frames to `ffmpeg` (H.264, yuv420p). Frame k shows
+the sampled state nearest to time k/fps, as `parcel-lift run --video` does (without its overlay).
+A program that imports this module and films sets `MUJOCO_GL=egl` before importing mujoco.
 """
 
 import argparse
 import csv
 import json
 import math
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
+
+if __name__ == "__main__" and "--video" in sys.argv[1:]:
+    # Read by mujoco at import: offscreen EGL instead of a window.
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
 import numpy as np
@@ -118,6 +130,41 @@ class Plant:
         mujoco.mj_forward(self.m, self.d)
 
 
+class Video:
+    """The episode filmed by `mujoco.Renderer` and encoded by ffmpeg (raw RGB on its stdin)."""
+
+    def __init__(self, plant: Plant, path: str, fps: int, width: int, height: int, camera: str):
+        if mujoco.mj_name2id(plant.m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            raise ValueError(f"--camera: the scene has no camera named {camera}")
+        if width % 2 or height % 2:
+            raise ValueError(f"--size: H.264 in yuv420p needs an even width and height, got {width}x{height}")
+        self.renderer = mujoco.Renderer(plant.m, height=height, width=width)
+        self.fps, self.camera, self.frames = fps, camera, 0
+        cmd = ["ffmpeg", "-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"]
+        cmd += ["-s", f"{width}x{height}", "-r", str(fps), "-i", "-"]
+        cmd += ["-c:v", "libx264", "-crf", "23", "-pix_fmt", "yuv420p", "-movflags", "+faststart", path]
+        try:
+            self.ffmpeg = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        except FileNotFoundError:
+            raise RuntimeError("--video needs ffmpeg: install the Debian package ffmpeg (`cargo xtask setup` does)") from None
+
+    def offer(self, plant: Plant, h: float):
+        """Film the current state for every frame time it is the nearest sample to."""
+        rgb = None
+        while plant.d.time + 0.5 * h >= self.frames / self.fps:
+            if rgb is None:
+                self.renderer.update_scene(plant.d, camera=self.camera)
+                rgb = self.renderer.render().tobytes()
+            self.ffmpeg.stdin.write(rgb)
+            self.frames += 1
+
+    def close(self):
+        self.renderer.close()
+        _, err = self.ffmpeg.communicate()
+        if self.ffmpeg.returncode != 0:
+            raise RuntimeError(f"ffmpeg failed: {err.decode(errors='replace').strip()}")
+
+
 class Controller:
     """The FMU, instantiated and initialized with the scenario's parameters."""
 
@@ -174,18 +221,23 @@ class Controller:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def run(scene_xml: str, cosim: dict, fmu_path: str):
-    """One episode; returns (trajectory rows, summary)."""
+def run(scene_xml: str, cosim: dict, fmu_path: str, video: dict | None = None):
+    """One episode; returns (trajectory rows, summary). `video`: the keyword arguments of
+    `Video` but the plant, to film it."""
     params = cosim["parameters"]
     h, steps = cosim["control_step"], cosim["steps"]
     plant = Plant(scene_xml)
     controller = Controller(fmu_path, params)
+    film = None
     rows = []
     try:
+        film = Video(plant, **video) if video else None
         plant.reset()
         phase, failure = 0, 0
         for _ in range(steps + 1):
             s = plant.sense()
+            if film:
+                film.offer(plant, h)
             tau, phase, failure = controller.step(s, h)
             rows.append((s["time"], *s["parcel_position"], phase, failure))
             if failure != 0:
@@ -194,6 +246,8 @@ def run(scene_xml: str, cosim: dict, fmu_path: str):
             plant.step(h)
     finally:
         controller.close()
+        if film:
+            film.close()
     last = rows[-1]
     place = [params[f"trajectory.place[{k}]"] for k in (1, 2, 3)]
     error = math.sqrt(sum((last[1 + k] - place[k]) ** 2 for k in range(3)))
@@ -206,6 +260,8 @@ def run(scene_xml: str, cosim: dict, fmu_path: str):
         "samples": len(rows),
         "sim_time_s": last[0],
     }
+    if film:
+        summary["video_frames"] = film.frames
     return rows, summary
 
 
@@ -215,12 +271,25 @@ def main(argv=None) -> int:
     p.add_argument("--cosim", required=True, help="parameters and steps (parcel-lift scene --cosim-json)")
     p.add_argument("--fmu", default="target/fmu/parcel_lift_controller.fmu")
     p.add_argument("--out", help="write the parcel trajectory here (CSV)")
+    p.add_argument("--video", help="film the episode into this MP4 (H.264; needs ffmpeg and MUJOCO_GL=egl)")
+    p.add_argument("--fps", type=int, default=30, help="video frames per second (default 30)")
+    p.add_argument("--size", default="640x480", help="video frame size WxH (default 640x480)")
+    p.add_argument("--camera", default="oblique", help="scene camera: oblique (default) or push_axis")
     a = p.parse_args(argv)
+    video = None
+    if a.video:
+        try:
+            width, height = (int(v) for v in a.size.lower().split("x"))
+        except ValueError:
+            p.error(f"--size: expected WxH, e.g. 640x480, got {a.size!r}")
+        if a.fps < 1:
+            p.error(f"--fps must be at least 1, got {a.fps}")
+        video = {"path": a.video, "fps": a.fps, "width": width, "height": height, "camera": a.camera}
     with open(a.scene) as f:
         xml = f.read()
     with open(a.cosim) as f:
         cosim = json.load(f)
-    rows, summary = run(xml, cosim, a.fmu)
+    rows, summary = run(xml, cosim, a.fmu, video)
     if a.out:
         with open(a.out, "w", newline="") as f:
             w = csv.writer(f)

@@ -5,6 +5,7 @@
 //!   for the arm) and a [`SceneSpec`]; see there for the modelling choices.
 //! * [`MujocoPlant`] runs it.
 //! * [`ik`] is a numerical IK on the MuJoCo model for setting up start configurations.
+//! * `render` (feature `render`) draws the scene offscreen, headless (EGL).
 //!
 //! ```no_run
 //! use mujoco_plant::MujocoPlant;
@@ -21,6 +22,8 @@
 pub mod ik;
 pub mod mjcf;
 mod plant;
+#[cfg(feature = "render")]
+pub mod render;
 
 use std::path::Path;
 

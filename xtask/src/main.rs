@@ -3,7 +3,8 @@
 //! * `setup`: fetch MuJoCo 3.17.0's shared library from the PyPI wheel `mujoco==3.17.0`,
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
 //!   Idempotent: a second run only re-checks the hash. Also makes sure libclang is there for
-//!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
+//!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`), and EGL, Mesa and ffmpeg for
+//!   `run --video/--frames` (see `render_deps.rs`).
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` (see `fmu.rs`).
 //! * `bench-report`: `docs/performance.md` from `parcel-lift bench` (see `src/bench.rs`).
 //! * `test`: `setup`, the FMU, every test of the workspace (one runs the FMU against the
@@ -13,6 +14,7 @@
 mod fmu;
 mod libclang;
 mod python;
+mod render_deps;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -24,7 +26,8 @@ cargo xtask <task>
 
 Tasks:
   setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256,
-          and install libclang (Debian libclang1-14) for the fmi crate if it is missing
+          and install libclang (Debian libclang1-14) for the fmi crate if it is missing,
+          and EGL/Mesa (libegl1 libegl-mesa0 libgl1-mesa-dri) and ffmpeg for rendering
   fmu     build target/fmu/parcel_lift_controller.fmu
   test    setup, build the FMU, run every test of the workspace, then the fmpy tests
   bench-report
@@ -35,7 +38,7 @@ Tasks:
 fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let result = match task.as_str() {
-        "setup" => setup::run().and_then(|_| libclang::run()),
+        "setup" => setup::run().and_then(|_| libclang::run()).and_then(|_| render_deps::run()),
         "fmu" => fmu::run().map(|path| println!("{}", path.display())),
         "test" => run_tests(),
         "bench-report" => bench_report(),
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
 fn run_tests() -> Result<()> {
     setup::run()?;
     libclang::run()?;
+    render_deps::run()?;
     // The FMU first: tests/fmu_equivalence.rs runs it against the native controller.
     let path = fmu::run()?;
     println!("FMU: {}", path.display());
