@@ -263,10 +263,13 @@ pub fn render_episode(scenario: &Scenario, episode: &Episode, options: &RenderOp
     let view = options.camera.view();
     let mut frame = vec![0u8; (w * h * 3) as usize];
     let mut drawing = 0.0;
-    let mut draw = |i: usize, label: Option<&str>, frame: &mut Vec<u8>| -> Result<()> {
+    let mut raw = vec![0u8; (w * h * 3) as usize];
+    let mut draw = |i: usize, label: Option<&str>, frame: &mut Vec<u8>, raw: &mut Vec<u8>| -> Result<()> {
         let start = Instant::now();
-        frame.copy_from_slice(renderer.render(&pose(&samples[i]), view).map_err(|e| anyhow!("{e}"))?);
-        overlay(frame, w, h, &overlay_lines(scenario, &samples[i], label, episode.summary.failure.as_deref()))?;
+        raw.copy_from_slice(renderer.render(&pose(&samples[i]), view).map_err(|e| anyhow!("{e}"))?);
+        frame.copy_from_slice(raw);
+        let lines = overlay_lines(scenario, &samples[i], label, episode.summary.failure.as_deref());
+        overlay(frame, w, h, &lines, 0, h as f64 / 26.0)?;
         drawing += start.elapsed().as_secs_f64();
         report.frames_rendered += 1;
         Ok(())
@@ -276,7 +279,7 @@ pub fn render_episode(scenario: &Scenario, episode: &Episode, options: &RenderOp
         let mut enc = Mp4Writer::start(path, w, h, options.fps)?;
         let indices = video_frame_samples(samples, options.fps);
         for &i in &indices {
-            draw(i, None, &mut frame)?;
+            draw(i, None, &mut frame, &mut raw)?;
             enc.push(&frame)?;
         }
         enc.finish()?;
@@ -287,17 +290,24 @@ pub fn render_episode(scenario: &Scenario, episode: &Episode, options: &RenderOp
         let keys = key_frames(samples);
         let mut pictures = Vec::with_capacity(keys.len());
         for (n, &(key, i)) in keys.iter().enumerate() {
-            draw(i, Some(key.name()), &mut frame)?;
+            draw(i, Some(key.name()), &mut frame, &mut raw)?;
             if let Some(dir) = &options.frames {
                 std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
                 let path = dir.join(format!("{:02}_{}.png", n + 1, key.name()));
                 write_png(&path, &frame, w, h)?;
                 report.key_frames.push(path);
             }
-            pictures.push(frame.clone());
+            pictures.push(raw.clone());
         }
         if let Some(path) = &options.strip {
-            let (strip, sw, sh) = strip(&pictures, w, h);
+            let (mut strip, sw, sh) = strip(&pictures, w, h);
+            // One line per tile, large enough to read at half size: the moment, the time, the phase.
+            for (k, &(key, i)) in keys.iter().enumerate() {
+                let s = &samples[i];
+                let text = format!("{}  t = {:.2} s", key.name(), s.inputs.time);
+                let x0 = k as i32 * (w / 2 + STRIP_GAP) as i32;
+                overlay(&mut strip, sw, sh, &[(text, RGBColor(255, 255, 255))], x0, sh as f64 / 13.0)?;
+            }
             if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
             }
@@ -334,28 +344,32 @@ fn overlay_lines(scenario: &Scenario, s: &Sample, label: Option<&str>, episode_f
     lines
 }
 
-/// Draws `lines` on a dark translucent panel in the top-left corner of the RGB `frame`.
-fn overlay(frame: &mut [u8], w: u32, h: u32, lines: &[(String, RGBColor)]) -> Result<()> {
+/// Draws `lines` in `size` px type on a dark translucent panel at the top of the RGB `frame`,
+/// from column `x0`.
+fn overlay(frame: &mut [u8], w: u32, h: u32, lines: &[(String, RGBColor)], x0: i32, size: f64) -> Result<()> {
     crate::plot::register_font();
-    let size = (h as f64 / 26.0).max(11.0);
+    let size = size.max(11.0);
     let line_h = (size * 1.25).round() as i32;
     let pad = (size * 0.5).round() as i32;
     let root = BitMapBackend::with_buffer(frame, (w, h)).into_drawing_area();
     let font = FontDesc::new(FontFamily::SansSerif, size, FontStyle::Normal);
     let widest = lines.iter().map(|(t, _)| root.estimate_text_size(t, &TextStyle::from(font.clone())).map_or(0, |(tw, _)| tw as i32)).max().unwrap_or(0);
-    let panel = [(0, 0), (widest + 2 * pad, line_h * lines.len() as i32 + 2 * pad)];
+    let panel = [(x0, 0), (x0 + widest + 2 * pad, line_h * lines.len() as i32 + 2 * pad)];
     root.draw(&Rectangle::new(panel, RGBAColor(0, 0, 0, 0.55).filled())).map_err(|e| anyhow!("overlay: {e}"))?;
     for (k, (text, color)) in lines.iter().enumerate() {
         let style = font.clone().color(color);
-        root.draw(&Text::new(text.as_str(), (pad, pad + k as i32 * line_h), style)).map_err(|e| anyhow!("overlay: {e}"))?;
+        root.draw(&Text::new(text.as_str(), (x0 + pad, pad + k as i32 * line_h), style)).map_err(|e| anyhow!("overlay: {e}"))?;
     }
     root.present().map_err(|e| anyhow!("overlay: {e}"))?;
     Ok(())
 }
 
-/// The frames side by side at half size (2×2 box filter), with a 4 px white gap.
+/// White columns between the tiles of a strip, px.
+const STRIP_GAP: u32 = 4;
+
+/// The frames side by side at half size (2×2 box filter), [`STRIP_GAP`] apart.
 fn strip(frames: &[Vec<u8>], w: u32, h: u32) -> (Vec<u8>, u32, u32) {
-    let (hw, hh, gap) = (w / 2, h / 2, 4);
+    let (hw, hh, gap) = (w / 2, h / 2, STRIP_GAP);
     let n = frames.len().max(1) as u32;
     let sw = n * hw + (n - 1) * gap;
     let mut out = vec![255u8; (sw * hh * 3) as usize];
