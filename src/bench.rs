@@ -13,7 +13,7 @@
 //! remainder) and the FMI copy (FMU replay minus native replay). Memory: the heap one FMU
 //! instance holds after instantiation and initialization (glibc's `mallinfo2`), the peak
 //! resident size of a whole `parcel-lift run`, and of experiment grids of 10 and 100 cells
-//! (child processes, `getrusage`).
+//! (child processes, `getrusage`). Last, the time to draw one video frame ([`crate::video::time_frames`]).
 
 use std::fmt::Write as _;
 use std::hint::black_box;
@@ -242,6 +242,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     let grid10 = peak_rss_mib(&opts.exe, &["bench", "--memory-grid", "10", "--out", &format!("{tmp_s}/g10")])?;
     let grid100 = peak_rss_mib(&opts.exe, &["bench", "--memory-grid", "100", "--out", &format!("{tmp_s}/g100")])?;
     let _ = std::fs::remove_dir_all(&tmp);
+    // Last: it loads the GL libraries into this process.
+    let (first_frame, per_frame) = crate::video::time_frames(&sc, &recorded, 640, 480, 60)?;
 
     let mut md = String::new();
     let _ = writeln!(md, "## Closed loop: {} control steps of 1/240 s ({sim_time:.2} s simulated), physics at 1/960 s, {} repeats interleaved\n", steps, opts.repeats);
@@ -278,6 +280,11 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     let _ = writeln!(md, "| peak resident size of `parcel-lift run` (FMU) | {run_rss:.1} MiB | ≤ 150 MiB |");
     let _ = writeln!(md, "| peak resident size of a 10-cell grid (2 threads) | {grid10:.1} MiB | flat in the number of cells |");
     let _ = writeln!(md, "| peak resident size of a 100-cell grid (2 threads) | {grid100:.1} MiB | flat in the number of cells |");
+    let _ = writeln!(md, "\n## Rendering (`run --video`: EGL on Mesa's llvmpipe, 640×480, oblique camera, overlay; no encoding)\n");
+    let _ = writeln!(md, "| what | measured |");
+    let _ = writeln!(md, "| --- | --- |");
+    let _ = writeln!(md, "| first frame (EGL context, MuJoCo's rendering context, shaders) | {:.0} ms |", first_frame * 1e3);
+    let _ = writeln!(md, "| each further frame (mean of 60) | {:.0} ms |", per_frame * 1e3);
     Ok(md)
 }
 

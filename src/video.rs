@@ -319,6 +319,34 @@ pub fn render_episode(scenario: &Scenario, episode: &Episode, options: &RenderOp
     Ok(report)
 }
 
+/// Wall time of drawing video frames of `episode` at `width` × `height` from the oblique
+/// camera (scene, read-back and overlay; no encoding): `(first frame, mean of the next `frames`)`
+/// in s. The first frame includes the context's and the shaders' creation.
+///
+/// # Errors
+/// As [`render_episode`].
+pub fn time_frames(scenario: &Scenario, episode: &Episode, width: u32, height: u32, frames: usize) -> Result<(f64, f64)> {
+    let samples = &episode.samples;
+    let indices = video_frame_samples(samples, 30);
+    if indices.len() < 2 {
+        bail!("the episode is too short to time its frames");
+    }
+    let start = Instant::now();
+    let mut renderer = SceneRenderer::new(&scenario.scene, width, height).map_err(|e| anyhow!("{e}"))?;
+    let mut frame = vec![0u8; (width * height * 3) as usize];
+    let mut one = |i: usize, frame: &mut Vec<u8>| -> Result<()> {
+        frame.copy_from_slice(renderer.render(&pose(&samples[i]), View::Oblique).map_err(|e| anyhow!("{e}"))?);
+        overlay(frame, width, height, &overlay_lines(scenario, &samples[i], None, None), 0, height as f64 / 26.0)
+    };
+    one(indices[0], &mut frame)?;
+    let first = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    for k in 0..frames {
+        one(indices[1 + k % (indices.len() - 1)], &mut frame)?;
+    }
+    Ok((first, start.elapsed().as_secs_f64() / frames.max(1) as f64))
+}
+
 /// The overlay's lines: time and phase; squeeze force measured and desired; m̂ and the true
 /// mass; the failure (if the episode failed, from the moment it did).
 fn overlay_lines(scenario: &Scenario, s: &Sample, label: Option<&str>, episode_failure: Option<&str>) -> Vec<(String, RGBColor)> {

@@ -104,6 +104,7 @@ fn the_parcel_moves_from_the_pick_side_to_the_place_side_of_the_picture() {
     let pick = centroid(at(KeyFrame::Squeeze));
     let mid = centroid(at(KeyFrame::MidCarry));
     let place = centroid(at(KeyFrame::SetDown));
+    eprintln!("parcel centroid: {pick:.3} W picked, {mid:.3} W mid-carry, {place:.3} W set down");
     assert!(pick < 0.4 && place > 0.6, "parcel centroid at {pick:.2} W when picked, {place:.2} W when set down");
     assert!(pick < mid && mid < place, "mid-carry at {mid:.2} W is not between {pick:.2} and {place:.2}");
 }
