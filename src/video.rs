@@ -172,9 +172,9 @@ const LIFTED: f64 = 0.01;
 const SET_DOWN: f64 = 0.005;
 
 /// The key frames of an episode, as sample indices, in time order: the middle of the approach,
-/// the end of the squeeze, the first sample with the parcel 1 cm up, the middle of the carry, the
-/// first sample after that with the parcel back within 5 mm of its start height, the end of the
-/// release; and the last sample of an episode that failed. A moment the episode never reached
+/// the end of the squeeze, the first sample of the carry or release with the parcel 1 cm up, the
+/// middle of the carry, the first sample after both with the parcel back within 5 mm of its start
+/// height, the end of the release; and the last sample of an episode that failed. A moment the episode never reached
 /// is left out.
 pub fn key_frames(samples: &[Sample]) -> Vec<(KeyFrame, usize)> {
     let Some(first) = samples.first() else { return Vec::new() };
@@ -192,14 +192,16 @@ pub fn key_frames(samples: &[Sample]) -> Vec<(KeyFrame, usize)> {
     };
     push(KeyFrame::Approach, middle(Phase::Approach));
     push(KeyFrame::Squeeze, in_phase(Phase::Squeeze).last());
-    let lift = samples.iter().position(|s| s.inputs.parcel_position[2] > z0 + LIFTED);
+    let carrying = |s: &Sample| matches!(s.outputs.phase, Phase::Carry | Phase::Release);
+    let lift = samples.iter().position(|s| carrying(s) && s.inputs.parcel_position[2] > z0 + LIFTED);
     push(KeyFrame::LiftOff, lift);
     let mid = middle(Phase::Carry);
     push(KeyFrame::MidCarry, mid);
-    let set_down = match (lift, mid) {
-        (Some(_), Some(m)) => (m..samples.len()).find(|&i| samples[i].inputs.parcel_position[2] <= z0 + SET_DOWN),
-        _ => None,
-    };
+    // Set down: back near the floor after it was lifted, and not before the middle of the carry.
+    let set_down = lift.and_then(|l| {
+        let from = mid.map_or(l, |m| m.max(l));
+        (from..samples.len()).find(|&i| carrying(&samples[i]) && samples[i].inputs.parcel_position[2] <= z0 + SET_DOWN)
+    });
     push(KeyFrame::SetDown, set_down);
     push(KeyFrame::Released, in_phase(Phase::Release).last());
     if samples.last().is_some_and(|s| s.outputs.failure.is_some()) {

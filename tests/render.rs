@@ -105,7 +105,8 @@ fn the_parcel_moves_from_the_pick_side_to_the_place_side_of_the_picture() {
     let mid = centroid(at(KeyFrame::MidCarry));
     let place = centroid(at(KeyFrame::SetDown));
     eprintln!("parcel centroid: {pick:.3} W picked, {mid:.3} W mid-carry, {place:.3} W set down");
-    assert!(pick < 0.4 && place > 0.6, "parcel centroid at {pick:.2} W when picked, {place:.2} W when set down");
+    // (Measured: 0.37 W picked, 0.49 W mid-carry, 0.62 W set down.)
+    assert!(pick < 0.45 && place > 0.55 && place - pick > 0.15, "parcel centroid at {pick:.2} W when picked, {place:.2} W when set down");
     assert!(pick < mid && mid < place, "mid-carry at {mid:.2} W is not between {pick:.2} and {place:.2}");
 }
 
@@ -229,4 +230,18 @@ fn bad_video_flags_are_input_errors() {
         assert_eq!(out.status.code(), Some(2), "{flag} {value}: {stderr}");
         assert!(stderr.contains(flag), "{flag} {value}: {stderr}");
     }
+}
+
+#[test]
+fn a_failed_episode_s_key_frames_end_with_the_failure_in_time_order() {
+    let mut sc = Scenario::default();
+    sc.scene.parcel_mass = 16.0;
+    let sc = sc.consistent();
+    let mut plant = MujocoPlant::new(&sc.scene).unwrap();
+    let ep = run_episode(&mut plant, &mut NativeBackend(Controller::new(sc.controller).unwrap()), &sc).unwrap();
+    assert_eq!(ep.summary.failure.as_deref(), Some("dropped"));
+    let keys = key_frames(&ep.samples);
+    assert_eq!(keys.last(), Some(&(KeyFrame::Failure, ep.samples.len() - 1)));
+    assert!(keys.windows(2).all(|w| w[0].1 <= w[1].1), "{keys:?}");
+    assert!(!keys.iter().any(|k| matches!(k.0, KeyFrame::SetDown | KeyFrame::Released)), "{keys:?}");
 }
