@@ -92,7 +92,7 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
     let (w, h) = (w.trim().parse::<u32>().map_err(|_| bad())?, h.trim().parse::<u32>().map_err(|_| bad())?);
     let [max_w, max_h] = mujoco_plant::mjcf::OFFSCREEN_SIZE;
-    if w < 16 || h < 16 || w % 2 != 0 || h % 2 != 0 || w > max_w || h > max_h {
+    if w < 16 || h < 16 || !w.is_multiple_of(2) || !h.is_multiple_of(2) || w > max_w || h > max_h {
         return Err(format!("{s}: width and height must be even, at least 16 and at most {max_w}x{max_h}"));
     }
     Ok((w, h))
@@ -191,7 +191,7 @@ pub fn key_frames(samples: &[Sample]) -> Vec<(KeyFrame, usize)> {
         }
     };
     push(KeyFrame::Approach, middle(Phase::Approach));
-    push(KeyFrame::Squeeze, in_phase(Phase::Squeeze).last());
+    push(KeyFrame::Squeeze, in_phase(Phase::Squeeze).next_back());
     let carrying = |s: &Sample| matches!(s.outputs.phase, Phase::Carry | Phase::Release);
     let lift = samples.iter().position(|s| carrying(s) && s.inputs.parcel_position[2] > z0 + LIFTED);
     push(KeyFrame::LiftOff, lift);
@@ -203,7 +203,7 @@ pub fn key_frames(samples: &[Sample]) -> Vec<(KeyFrame, usize)> {
         (from..samples.len()).find(|&i| carrying(&samples[i]) && samples[i].inputs.parcel_position[2] <= z0 + SET_DOWN)
     });
     push(KeyFrame::SetDown, set_down);
-    push(KeyFrame::Released, in_phase(Phase::Release).last());
+    push(KeyFrame::Released, in_phase(Phase::Release).next_back());
     if samples.last().is_some_and(|s| s.outputs.failure.is_some()) {
         push(KeyFrame::Failure, Some(samples.len() - 1));
     }

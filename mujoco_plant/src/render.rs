@@ -121,7 +121,7 @@ impl SceneRenderer {
     /// vendor, no usable device).
     pub fn new(spec: &SceneSpec, width: u32, height: u32) -> Result<Self, RenderError> {
         let [max_w, max_h] = mjcf::OFFSCREEN_SIZE;
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 || width > max_w || height > max_h {
+        if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) || width > max_w || height > max_h {
             return Err(RenderError::Size(format!(
                 "the frame size must be even and between 2x2 and {max_w}x{max_h} pixels, got {width}x{height}"
             )));

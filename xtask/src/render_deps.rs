@@ -42,7 +42,7 @@ pub fn run() -> Result<()> {
         apt(&args)
     };
     // The package lists may be missing or stale on a fresh machine: update once and retry.
-    if !install(&apt) && !(apt(&["update", "-q"]) && install(&apt)) {
+    if !(install(&apt) || (apt(&["update", "-q"]) && install(&apt))) {
         bail!("could not install {} with apt-get; install them yourself and run `cargo xtask setup` again", missing.join(" "));
     }
     Ok(())
