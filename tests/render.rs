@@ -10,7 +10,7 @@ use mujoco_plant::MujocoPlant;
 use mujoco_plant::mjcf::PARCEL_RGBA;
 use mujoco_plant::render::{Pose, SceneRenderer, View};
 use parcel_lift::master::{Episode, NativeBackend, Scenario, run_episode};
-use parcel_lift::video::{KeyFrame, RenderOptions, key_frames, render_episode, video_frame_samples};
+use parcel_lift::video::{KeyFrame, RenderOptions, key_frames, render_episode, time_frames, video_frame_samples};
 use plant_api::SceneSpec;
 
 const W: u32 = 320;
@@ -145,6 +145,10 @@ fn a_video_has_one_frame_per_step_of_its_rate_and_the_episode_s_duration() {
     };
     let report = {
         let _gl = gl();
+        // The bench's frame timing runs (its numbers are printed, not judged: timing lives in the bench).
+        let (first, each) = time_frames(sc, ep, 640, 480, 10).unwrap();
+        assert!(first > 0.0 && each > 0.0, "{first} {each}");
+        eprintln!("640x480: first frame {:.0} ms, then {:.0} ms a frame", first * 1e3, each * 1e3);
         render_episode(sc, ep, &opts).unwrap()
     };
     let sim = ep.samples.last().unwrap().inputs.time - ep.samples[0].inputs.time;
