@@ -249,3 +249,11 @@ fn a_failed_episode_s_key_frames_end_with_the_failure_in_time_order() {
     assert!(keys.windows(2).all(|w| w[0].1 <= w[1].1), "{keys:?}");
     assert!(!keys.iter().any(|k| matches!(k.0, KeyFrame::SetDown | KeyFrame::Released)), "{keys:?}");
 }
+
+#[test]
+fn a_missing_ffmpeg_is_an_error_naming_the_package() {
+    let (_, out) = gl_libraries_loaded("no-ffmpeg", &["--video", "v.mp4", "--video-size", "160x120"], &[("PATH", "/nonexistent")]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "exit {:?}: {stderr}", out.status);
+    assert!(stderr.contains("install the Debian package ffmpeg"), "{stderr}");
+}
