@@ -2,8 +2,6 @@
 //! and writes nothing; numbers with a leading minus; refused conflicts; the FMU found from
 //! outside the checkout.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -85,10 +83,7 @@ fn the_fmu_is_found_beside_the_binary_from_any_directory() {
     // target/<profile>/parcel-lift finds target/fmu/ (where `cargo xtask fmu` writes it).
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_parcel-lift"));
     let beside = exe.parent().unwrap().join("../fmu/parcel_lift_controller.fmu");
-    if !beside.is_file() {
-        assert!(support::built_fmu("the_fmu_is_found_beside_the_binary_from_any_directory").is_none(), "the FMU is not at {}", beside.display());
-        return;
-    }
+    assert!(beside.is_file(), "no FMU beside the binary at {}: run `cargo xtask fmu` first", beside.display());
     std::fs::write(dir.join("short.toml"), SHORT).unwrap();
     let o = parcel_lift(&dir, &["run", "--scenario", "short.toml", "--out", "out", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -3,7 +3,8 @@
 //! * `setup`: fetch MuJoCo 3.17.0's shared library from the PyPI wheel `mujoco==3.17.0`,
 //!   check its sha256 and lay it out as `.deps/mujoco/lib/libmujoco.so` for `mujoco-rs`.
 //!   Idempotent: a second run only re-checks the hash. Also makes sure libclang is there for
-//!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`).
+//!   `bindgen` (the `fmi` crate's bindings; see `libclang.rs`), and EGL, Mesa and ffmpeg for
+//!   `run --video/--frames` (see `render_deps.rs`).
 //! * `fmu`: build `target/fmu/parcel_lift_controller.fmu` and its FMI 3.0 twin
 //!   `parcel_lift_controller_fmi3.fmu` (see `fmu.rs`).
 //! * `cross-check`: the FMUs' files for the FMI cross-check (see `cross_check.rs`).
@@ -16,6 +17,7 @@ mod cross_check;
 mod fmu;
 mod libclang;
 mod python;
+mod render_deps;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -27,7 +29,8 @@ cargo xtask <task>
 
 Tasks:
   setup   fetch MuJoCo 3.17.0 (PyPI wheel) into .deps/mujoco/lib, verified by sha256,
-          and install libclang (Debian libclang1-14) for the fmi crate if it is missing
+          and install libclang (Debian libclang1-14) for the fmi crate if it is missing,
+          and EGL/Mesa (libegl1 libegl-mesa0 libgl1-mesa-dri) and ffmpeg for rendering
   fmu [--fmi2 | --fmi3]
           build target/fmu/parcel_lift_controller.fmu (FMI 2.0) and
           target/fmu/parcel_lift_controller_fmi3.fmu (FMI 3.0), or one of them
@@ -43,7 +46,7 @@ Tasks:
 fn main() -> ExitCode {
     let task = std::env::args().nth(1).unwrap_or_default();
     let result = match task.as_str() {
-        "setup" => setup::run().and_then(|_| libclang::run()),
+        "setup" => setup::run().and_then(|_| libclang::run()).and_then(|_| render_deps::run()),
         "fmu" => {
             let args: Vec<String> = std::env::args().skip(2).collect();
             fmu::Versions::from_args(&args)
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
 fn run_tests() -> Result<()> {
     setup::run()?;
     libclang::run()?;
+    render_deps::run()?;
     // The FMU first: tests/fmu_equivalence.rs runs it against the native controller.
     let path = fmu::run()?;
     println!("FMU: {}", path.display());

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::controller::ControllerSnapshot;
+use crate::control::State;
 use crate::ports::{Access, Causality, PORTS, PortData};
 
 /// The instance's place in the FMI 3.0 Co-Simulation state machine (without event mode,
@@ -41,7 +41,7 @@ pub struct SavedState {
     pub mode: Mode,
     pub time: f64,
     pub data: PortData,
-    pub controller: Option<ControllerSnapshot>,
+    pub controller: Option<State>,
 }
 
 const FORMAT: &str = "parcel_lift_controller.fmi3.fmustate";
@@ -67,7 +67,7 @@ struct Serialized {
     /// The inputs' and outputs' values, by port name (parameters are in `params`).
     ports: Vec<(String, Values)>,
     params: crate::control::Params,
-    controller: Option<ControllerSnapshot>,
+    controller: Option<State>,
 }
 
 fn read(d: &PortData, access: &Access, n: usize) -> Values {
