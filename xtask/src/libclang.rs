@@ -4,9 +4,10 @@
 //! setup installs those when no libclang is found (as root, or through `sudo -n`).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::{Result, bail};
+
+use crate::apt;
 
 const PACKAGES: [&str; 2] = ["libclang1-14", "libclang-common-14-dev"];
 
@@ -40,24 +41,7 @@ pub fn run() -> Result<()> {
         return Ok(());
     }
     eprintln!("xtask setup: no libclang found (needed by bindgen for the `fmi` crate); installing {}", PACKAGES.join(" "));
-    let is_root = Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
-    let apt = |args: &[&str]| {
-        let mut cmd = if is_root {
-            Command::new("apt-get")
-        } else {
-            let mut c = Command::new("sudo");
-            c.args(["-n", "apt-get"]);
-            c
-        };
-        cmd.env("DEBIAN_FRONTEND", "noninteractive").args(args).status().is_ok_and(|s| s.success())
-    };
-    let install = |apt: &dyn Fn(&[&str]) -> bool| {
-        let mut args = vec!["install", "-y", "-q", "--no-install-recommends"];
-        args.extend(PACKAGES);
-        apt(&args)
-    };
-    // The package lists may be missing or stale on a fresh machine: update once and retry.
-    if !install(&apt) && !(apt(&["update", "-q"]) && install(&apt)) {
+    if !apt::install(&PACKAGES) {
         bail!(
             "could not install {} with apt-get; install libclang yourself (or set LIBCLANG_PATH to a folder \
              holding libclang.so) and run `cargo xtask setup` again",

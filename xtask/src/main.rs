@@ -13,6 +13,7 @@
 //!   native controller), then the Python (fmpy) tests in the virtual environment `.venv`
 //!   (created on first use).
 
+mod apt;
 mod cross_check;
 mod fmu;
 mod libclang;
