@@ -3,7 +3,7 @@
 //! doStep, get outputs), one plant step (MuJoCo, 1/240 s of recorded torques), and a whole
 //! episode (5 kg, 0.2 m, 2 s trajectory, approach and place) native and through the FMU.
 //!
-//! Targets (issue 7): controller step for both arms, 7-DoF, ≤ 3 µs. `cargo xtask bench-report`
+//! Targets: controller step for both arms, 7-DoF, ≤ 3 µs. `cargo xtask bench-report`
 //! measures the ratios (closed loop / bare plant, FMU / native) interleaved in one process.
 //! The FMU benches need `cargo xtask fmu` first and are skipped without it.
 

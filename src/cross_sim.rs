@@ -1,4 +1,4 @@
-//! Cross-simulator validation (issue 8): the same scenarios, with the same controller and the
+//! Cross-simulator validation: the same scenarios, with the same controller and the
 //! same parameters, on MuJoCo and on rapier, side by side.
 //!
 //! * the table 4.3 grid (mass × size, both forms of eq. 3.4), MuJoCo against rapier;

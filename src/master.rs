@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::limits::{LimitMode, VelocityStop, first_velocity_violation, torque_saturation_time};
 use crate::sensors::{SensorModel, SensorSpec};
 
-/// A controller the master can step: the native rlib in-process, or (later) the FMU.
+/// A controller the master can step: the native rlib in-process, or the packaged FMU.
 pub trait ControllerBackend {
     /// One communication step of length `h` at `inputs.time`.
     ///

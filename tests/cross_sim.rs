@@ -1,4 +1,4 @@
-//! Cross-simulator validation (issue 8), reduced: the 5 kg / 0.2 m / 2 s case with the default
+//! Cross-simulator validation, reduced: the 5 kg / 0.2 m / 2 s case with the default
 //! controller parameters and fig. 4.2's (non-adaptive) case on MuJoCo and rapier, through the
 //! experiment's own machinery (tables, CSV, JSON, overlay picture).
 

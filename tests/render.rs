@@ -1,4 +1,4 @@
-//! Pictures and video of an episode (issue 17): offscreen rendering on EGL/llvmpipe, the key
+//! Pictures and video of an episode: offscreen rendering on EGL/llvmpipe, the key
 //! frames, the MP4, and that `parcel-lift run` loads no GL library unless asked to render.
 
 use std::path::Path;
