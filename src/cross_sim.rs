@@ -211,14 +211,11 @@ fn overlay_panels(eps: &[(PlantKind, Episode)]) -> Vec<Panel<'static>> {
 }
 
 fn write_reports(dir: &Path, rows: &[Row]) -> Result<()> {
-    let mut csv = String::from(
-        "group,variant,mass_kg,size_m,com_x,com_y,com_z,duration_s,plant,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m,peak_squeeze_force_n,carry_peak_force_n,max_carry_tilt_deg\n",
-    );
-    for row in rows {
+    let header = "group,variant,mass_kg,size_m,com_x,com_y,com_z,duration_s,plant,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m,peak_squeeze_force_n,carry_peak_force_n,max_carry_tilt_deg";
+    let lines = rows.iter().flat_map(|row| {
         let c = &row.case.cell;
-        for r in &row.results {
-            csv += &format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        row.results.iter().map(move |r| {
+            crate::csv_fields![
                 row.case.group,
                 variant_name(&row.case.variant),
                 c.mass,
@@ -229,7 +226,7 @@ fn write_reports(dir: &Path, rows: &[Row]) -> Result<()> {
                 c.duration,
                 r.plant,
                 r.success,
-                r.failure.as_deref().unwrap_or("").replace(',', ";"),
+                r.failure.as_deref().unwrap_or(""),
                 r.final_position_error_m,
                 r.position_mse_m2,
                 r.mass_estimate_kg,
@@ -237,13 +234,10 @@ fn write_reports(dir: &Path, rows: &[Row]) -> Result<()> {
                 r.peak_squeeze_force_n,
                 r.carry_peak_force_n,
                 r.max_carry_tilt_deg
-            );
-        }
-    }
-    fs::write(dir.join("results.csv"), csv)?;
-    fs::write(dir.join("results.json"), serde_json::to_string_pretty(rows)? + "\n")?;
-    fs::write(dir.join("table.md"), markdown(rows))?;
-    Ok(())
+            ]
+        })
+    });
+    crate::record::write_results(dir, header, lines, &rows, markdown(rows))
 }
 
 fn variant_name(v: &Variant) -> &'static str {

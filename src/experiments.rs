@@ -331,14 +331,11 @@ fn read_journal(journal: &Path) -> Result<Vec<CellResult>> {
 }
 
 fn write_grid_reports(dir: &Path, results: &[CellResult]) -> Result<()> {
-    let mut csv = String::from(
-        "variant,index,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,thesis_success,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m,max_parcel_spin_rad,max_internal_force_n\n",
-    );
-    for r in results {
+    let header = "variant,index,mass_kg,size_m,com_x,com_y,com_z,start_x_m,duration_s,thesis_success,success,failure,final_error_m,carry_mse_m2,mass_estimate_kg,max_slip_m,max_parcel_spin_rad,max_internal_force_n";
+    let lines = results.iter().map(|r| {
         let c = &r.cell;
-        csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.variant.name().replace(',', ";"),
+        crate::csv_fields![
+            r.variant.name(),
             r.index,
             c.mass,
             c.size,
@@ -349,18 +346,16 @@ fn write_grid_reports(dir: &Path, results: &[CellResult]) -> Result<()> {
             c.duration,
             c.thesis_success,
             r.success,
-            r.failure.as_deref().unwrap_or("").replace(',', ";"),
+            r.failure.as_deref().unwrap_or(""),
             r.final_position_error_m,
             r.position_mse_m2,
             r.mass_estimate_kg,
             r.max_slip_m,
             r.max_parcel_spin_rad,
             r.max_internal_force_n
-        );
-    }
-    fs::write(dir.join("results.csv"), csv)?;
-    fs::write(dir.join("results.json"), serde_json::to_string_pretty(results)? + "\n")?;
-    fs::write(dir.join("table.md"), grid_markdown(results))?;
+        ]
+    });
+    crate::record::write_results(dir, header, lines, &results, grid_markdown(results))?;
     write_png(&dir.join("cells.png"), &grid_panels(results))
 }
 

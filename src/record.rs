@@ -98,3 +98,28 @@ pub fn write_episode(dir: &Path, episode: &Episode) -> Result<()> {
     write_tracking_png(&dir.join("tracking.png"), &episode.samples)?;
     Ok(())
 }
+
+/// A table's results in `dir`: `results.csv` (`header`, then one line per row, each field as
+/// `Display` writes it, commas in text replaced), `results.json` (`rows` pretty-printed) and
+/// `table.md` (`markdown`).
+///
+/// # Errors
+/// If a file cannot be written.
+pub fn write_results(dir: &Path, header: &str, csv_rows: impl IntoIterator<Item = Vec<String>>, rows: &impl serde::Serialize, markdown: String) -> Result<()> {
+    let mut csv = format!("{header}\n");
+    for fields in csv_rows {
+        csv += &fields.iter().map(|f| f.replace(',', ";")).collect::<Vec<_>>().join(",");
+        csv.push('\n');
+    }
+    fs::write(dir.join("results.csv"), csv)?;
+    fs::write(dir.join("results.json"), serde_json::to_string_pretty(rows)? + "\n")?;
+    fs::write(dir.join("table.md"), markdown)?;
+    Ok(())
+}
+
+/// Fields for [`write_results`]: each as `Display` writes it.
+#[macro_export]
+macro_rules! csv_fields {
+    ($($x:expr),* $(,)?) => { vec![$($x.to_string()),*] };
+}
+
