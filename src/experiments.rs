@@ -4,10 +4,9 @@
 //! reported beside the thesis's printed numbers.
 
 use std::collections::BTreeMap;
-use std::fs::{self, File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::fs;
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 
 use anyhow::{Context, Result, bail};
 use controller_fmu::control::force_closure::Eq34Form;
@@ -18,6 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
+use crate::journal::Journal;
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plants::{PlantKind, new_plant};
 use crate::plot::{PALETTE, Panel, Series, write_png};
@@ -241,15 +241,11 @@ pub struct GridOptions<'a> {
 pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOptions) -> Result<Vec<CellResult>> {
     let dir = opts.out.join(name);
     fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let journal = dir.join("cells.jsonl");
+    let (journal, lines) = Journal::open(&dir.join("cells.jsonl"), opts.resume)?;
     let mut done: BTreeMap<(usize, Variant), CellResult> = BTreeMap::new();
-    if opts.resume && journal.is_file() {
-        for line in BufReader::new(File::open(&journal)?).lines() {
-            let r: CellResult = serde_json::from_str(&line?).context("cells.jsonl is damaged; rerun without --resume")?;
-            done.insert((r.index, r.variant), r);
-        }
-    } else if journal.exists() {
-        fs::remove_file(&journal)?;
+    for line in lines {
+        let r: CellResult = serde_json::from_str(&line).context("cells.jsonl is damaged; rerun without --resume")?;
+        done.insert((r.index, r.variant), r);
     }
     let todo: Vec<(usize, Variant)> = variants
         .iter()
@@ -259,14 +255,12 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
     let bar = ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr());
     bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cells, {eta} left").expect("valid template"));
     bar.set_prefix(name.to_string());
-    let file = Mutex::new(OpenOptions::new().create(true).append(true).open(&journal)?);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
     let fresh: Vec<Result<CellResult>> = pool.install(|| {
         todo.par_iter()
             .map(|&(i, v)| {
                 let r = run_cell(i, &cells[i], &v);
-                let line = serde_json::to_string(&r)? + "\n";
-                file.lock().expect("journal lock").write_all(line.as_bytes())?;
+                journal.append(&serde_json::to_string(&r)?)?;
                 bar.inc(1);
                 Ok(r)
             })

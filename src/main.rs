@@ -43,6 +43,11 @@ enum Command {
     /// Time the bare plant, the native and the FMU closed loop (interleaved), split the
     /// controller's time by component, and measure memory.
     Bench(BenchArgs),
+    /// Monte-Carlo campaign: N episodes drawn from a parcel envelope, in parallel, resumable;
+    /// the failure rate with its interval, the rows as Parquet and CSV, a report.
+    Campaign(parcel_lift::campaign_cli::CampaignArgs),
+    /// Both built-in envelopes' campaigns and docs/campaign.md from them.
+    CampaignReport(parcel_lift::campaign_cli::CampaignReportArgs),
 }
 
 #[derive(clap::Args)]
@@ -267,6 +272,8 @@ fn main() -> ExitCode {
         Command::Scene { scenario, out, cosim_json } => write_scene(scenario, out, cosim_json),
         Command::Inspect(args) => parcel_lift::inspect::run(&args),
         Command::Bench(args) => bench(args),
+        Command::Campaign(args) => parcel_lift::campaign_cli::run(args),
+        Command::CampaignReport(args) => parcel_lift::campaign_cli::report(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

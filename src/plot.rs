@@ -26,7 +26,7 @@ pub struct Panel<'a> {
 /// The colours used for measured (solid) and desired (dashed) lines, in order.
 pub const PALETTE: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font is embedded by the crate: it parses, or the crate is broken.

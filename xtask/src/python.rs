@@ -1,7 +1,8 @@
 //! The Python checks of the FMU: `tests/python` with pytest and fmpy, in the virtual
-//! environment `.venv` at the workspace root (created, and fmpy, numpy and pytest installed into
-//! it, on first use), plus MuJoCo's Python bindings from the very wheel `cargo xtask setup`
-//! verified (`mujoco==3.17.0`), for the co-simulation example `examples/python/cosim_mujoco.py`.
+//! environment `.venv` at the workspace root (created, and fmpy, numpy, pytest, and for the Ray
+//! campaign driver `python/ray_campaign.py` ray and pyarrow, installed into it on first use),
+//! plus MuJoCo's Python bindings from the very wheel `cargo xtask setup` verified
+//! (`mujoco==3.17.0`), for the co-simulation example `examples/python/cosim_mujoco.py`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -10,7 +11,7 @@ use anyhow::{Context, Result, bail};
 
 use crate::setup::workspace_root;
 
-const PACKAGES: [&str; 3] = ["fmpy", "numpy", "pytest"];
+const PACKAGES: [&str; 5] = ["fmpy", "numpy", "pytest", "ray", "pyarrow"];
 
 fn run(cmd: &mut Command, what: &str) -> Result<()> {
     let status = cmd.status().with_context(|| format!("could not start {what}"))?;
@@ -37,11 +38,11 @@ fn venv_python() -> Result<PathBuf> {
         run(Command::new("python3").args(["-m", "venv"]).arg(&venv), "`python3 -m venv .venv`")?;
     }
     let has_packages = Command::new(&python)
-        .args(["-c", "import fmpy, numpy, pytest"])
+        .args(["-c", "import fmpy, numpy, pytest, ray, pyarrow"])
         .output()
         .is_ok_and(|o| o.status.success());
     if !has_packages {
-        run(Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES), "pip install fmpy numpy pytest")?;
+        run(Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES), "pip install fmpy numpy pytest ray pyarrow")?;
     }
     let has_mujoco = Command::new(&python)
         .args(["-c", "import mujoco, sys; sys.exit(mujoco.__version__ != '3.17.0')"])

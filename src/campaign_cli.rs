@@ -1,0 +1,230 @@
+//! The `campaign` and `campaign-report` subcommands.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use crate::campaign::{Campaign, CampaignSummary, Runner, replay, run_campaign, shard_range};
+use crate::envelope::Envelope;
+use crate::error::InputError;
+use crate::fmu_backend::ControllerKind;
+use crate::plants::PlantKind;
+
+fn parse_shard(s: &str) -> Result<(u64, u64), String> {
+    let (i, k) = s.split_once('/').ok_or_else(|| format!("--shard takes I/K (e.g. 0/4), got {s}"))?;
+    let (i, k) = (i.trim().parse::<u64>().map_err(|e| format!("--shard {s}: {e}"))?, k.trim().parse::<u64>().map_err(|e| format!("--shard {s}: {e}"))?);
+    if k == 0 || i >= k {
+        return Err(format!("--shard {s}: need 0 ≤ I < K"));
+    }
+    Ok((i, k))
+}
+
+fn parse_range(s: &str) -> Result<Range<u64>, String> {
+    let (a, b) = s.split_once("..").ok_or_else(|| format!("--range takes START..END (e.g. 0..100), got {s}"))?;
+    let (a, b) = (a.trim().parse::<u64>().map_err(|e| format!("--range {s}: {e}"))?, b.trim().parse::<u64>().map_err(|e| format!("--range {s}: {e}"))?);
+    if a > b {
+        return Err(format!("--range {s}: START must not exceed END"));
+    }
+    Ok(a..b)
+}
+
+/// `parcel-lift campaign`.
+#[derive(clap::Args)]
+pub struct CampaignArgs {
+    /// Parcel envelope: `thesis`, `warehouse`, or a TOML file of the same schema (README).
+    #[arg(long, default_value = "thesis")]
+    pub envelope: String,
+    /// Episodes in the campaign (indices 0..N).
+    #[arg(long)]
+    pub count: Option<u64>,
+    /// Seed: episode i's parameters and noise seed depend on (seed, i) alone.
+    #[arg(long)]
+    pub seed: u64,
+    /// Parallel episodes (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder (default `out/campaign`, for `--replay` `out/replay/<envelope>-<seed>-<index>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep the episodes the journal in the output folder already holds and run the rest.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only shard I of K (contiguous blocks of the indices), e.g. `--shard 0/4`.
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(u64, u64)>,
+    /// Run only the indices START..END of the campaign.
+    #[arg(long, value_parser = parse_range)]
+    pub range: Option<Range<u64>>,
+    /// Print summary.json on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Run episode INDEX alone, as `run` does (time series, plot, summary), and its row.
+    #[arg(long)]
+    pub replay: Option<u64>,
+    /// Which controller the episodes step: its FMU (as `run`) or the same library in-process
+    /// (bitwise the same episodes, no FMU file needed).
+    #[arg(long, value_enum, default_value = "fmu")]
+    pub controller: ControllerKind,
+    /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
+    #[arg(long, default_value = crate::fmu_backend::DEFAULT_FMU)]
+    pub fmu: PathBuf,
+    /// Which physics engine the episodes run on.
+    #[arg(long, value_enum, default_value_t = PlantKind::Mujoco)]
+    pub plant: PlantKind,
+}
+
+/// `parcel-lift campaign-report`: both built-in envelopes, and docs/campaign.md from them.
+#[derive(clap::Args)]
+pub struct CampaignReportArgs {
+    /// Episodes per envelope.
+    #[arg(long, default_value_t = 2000)]
+    pub count: u64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Parallel episodes (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Campaign folders go to OUT/<envelope>.
+    #[arg(long, default_value = "out/campaign")]
+    pub out: PathBuf,
+    /// Resume the campaigns from their journals.
+    #[arg(long)]
+    pub resume: bool,
+    /// The Markdown report; its figures go to a folder of the same name without `.md`.
+    #[arg(long, default_value = "docs/campaign.md")]
+    pub report: PathBuf,
+    #[arg(long, value_enum, default_value = "fmu")]
+    pub controller: ControllerKind,
+    #[arg(long, default_value = crate::fmu_backend::DEFAULT_FMU)]
+    pub fmu: PathBuf,
+}
+
+fn jobs_of(jobs: Option<usize>) -> Result<usize> {
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        bail!(InputError("--jobs must be at least 1".into()));
+    }
+    Ok(jobs)
+}
+
+fn check_fmu(kind: &ControllerKind, fmu: &Path) -> Result<()> {
+    if *kind == ControllerKind::Fmu && !fmu.is_file() {
+        bail!(InputError(format!("no FMU at {}: build it with `cargo xtask fmu` (or pass --controller native)", fmu.display())));
+    }
+    Ok(())
+}
+
+fn controller_name(kind: &ControllerKind) -> &'static str {
+    match kind {
+        ControllerKind::Fmu => "fmu",
+        ControllerKind::Native => "native",
+    }
+}
+
+fn print_summary(s: &CampaignSummary, out: &Path) {
+    println!(
+        "{}: {} episodes, {} failed: failure rate {:.2} % (95 % Wilson [{:.2} %, {:.2} %]); with velocity-limit breaches {:.2} %",
+        s.envelope["name"].as_str().unwrap_or("?"),
+        s.count,
+        s.failures,
+        100.0 * s.failure_rate,
+        100.0 * s.failure_rate_ci95[0],
+        100.0 * s.failure_rate_ci95[1],
+        100.0 * s.failure_rate_with_velocity_limit
+    );
+    for (mode, n) in &s.by_failure {
+        println!("  {mode}: {n}");
+    }
+    if let Some(eps) = s.episodes_per_second {
+        println!("  {eps:.2} episodes/s on {} job(s)", s.jobs);
+    }
+    println!("wrote {}/episodes.csv, episodes.parquet, summary.json", out.display());
+}
+
+/// Run `parcel-lift campaign`.
+///
+/// # Errors
+/// Bad input ([`InputError`]: exit 2) or an output that cannot be written.
+pub fn run(args: CampaignArgs) -> Result<()> {
+    let envelope = Envelope::load(&args.envelope)?;
+    check_fmu(&args.controller, &args.fmu)?;
+    let runner = Runner { controller: args.controller.clone(), fmu: args.fmu.clone(), plant: args.plant };
+    if let Some(index) = args.replay {
+        if let Some(count) = args.count
+            && index >= count
+        {
+            bail!(InputError(format!("--replay {index}: not an index of a campaign of --count {count}")));
+        }
+        let out = args.out.unwrap_or_else(|| PathBuf::from(format!("out/replay/{}-{}-{index}", envelope.name, args.seed)));
+        let (row, why) = replay(&envelope, args.seed, index, &runner, &out)?;
+        let o = &row.outcome;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "header": crate::campaign::Row::csv_header(), "row": row.csv() }))?);
+        } else {
+            println!(
+                "episode {index}: {}: final error {:.4} m, max slip {:.4} m, max |q̇|/limit {:.3}",
+                if o.success { "success" } else { "FAILED" },
+                o.final_position_error_m,
+                o.max_slip_m,
+                o.max_velocity_ratio
+            );
+            if let Some(f) = &o.failure {
+                println!("failure: {f}{}", why.as_deref().map(|w| format!(" ({w})")).unwrap_or_default());
+            }
+            println!("wrote {}/row.csv{}", out.display(), if why.is_none() { ", timeseries.csv, summary.json and tracking.png" } else { "" });
+        }
+        return Ok(());
+    }
+    let Some(count) = args.count else { bail!(InputError("--count N is needed (or --replay INDEX)".into())) };
+    let indices = shard_range(count, args.shard, args.range)?;
+    let out = args.out.unwrap_or_else(|| PathBuf::from("out/campaign"));
+    let c = Campaign { envelope, seed: args.seed, count, indices, jobs: jobs_of(args.jobs)?, out: out.clone(), resume: args.resume, runner };
+    let s = run_campaign(&c)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        print_summary(&s, &out);
+    }
+    Ok(())
+}
+
+/// Run `parcel-lift campaign-report`.
+///
+/// # Errors
+/// As [`run`].
+pub fn report(args: CampaignReportArgs) -> Result<()> {
+    use crate::campaign_report::{section, write_figures};
+    check_fmu(&args.controller, &args.fmu)?;
+    let jobs = jobs_of(args.jobs)?;
+    let fig_dir = args.report.with_extension("");
+    let fig_rel = fig_dir.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_else(|| "figures".into());
+    let controller = controller_name(&args.controller);
+    let mut md = format!(
+        "# Monte-Carlo campaigns\n\nGenerated by `parcel-lift campaign-report --count {} --seed {} --controller {controller} --out {} --report {}` \
+         (both built-in envelopes, {} episodes each; add `--resume` to continue an interrupted run). Each envelope's rows are in \
+         `{}/<envelope>/episodes.parquet` and `episodes.csv`; any episode below replays alone with the command beside it.\n\n\
+         Envelope schema and the campaign command: README, section \"Monte-Carlo campaigns\". Intervals are Wilson score intervals at 95 %.\n\n",
+        args.count,
+        args.seed,
+        args.out.display(),
+        args.report.display(),
+        args.count,
+        args.out.display()
+    );
+    let runner = Runner { controller: args.controller.clone(), fmu: args.fmu.clone(), plant: PlantKind::Mujoco };
+    for name in ["thesis", "warehouse"] {
+        let envelope = Envelope::load(name)?;
+        let out = args.out.join(name);
+        let c = Campaign { envelope, seed: args.seed, count: args.count, indices: 0..args.count, jobs, out: out.clone(), resume: args.resume, runner: runner.clone() };
+        let s = run_campaign(&c)?;
+        print_summary(&s, &out);
+        let text = std::fs::read_to_string(out.join("episodes.csv")).context("episodes.csv")?;
+        let rows: Vec<crate::campaign::Row> = text.lines().skip(1).filter_map(crate::campaign::Row::parse_csv).collect();
+        write_figures(&fig_dir, &format!("{name}-"), &rows)?;
+        md += &section(&rows, &s, &c.envelope, args.seed, "##", [format!("{fig_rel}/{name}-outcomes.png").as_str(), format!("{fig_rel}/{name}-margins.png").as_str()]);
+    }
+    std::fs::write(&args.report, md).with_context(|| format!("cannot write {}", args.report.display()))?;
+    println!("wrote {}", args.report.display());
+    Ok(())
+}

@@ -1,0 +1,335 @@
+//! A campaign's report: the failure rate with its interval and modes, where in the envelope the
+//! failures lie (scatter plots), the margins (histograms), and the ten worst episodes with the
+//! command that replays each.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::fs;
+use std::path::Path;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::prelude::*;
+
+use crate::campaign::{CampaignSummary, Row, replay_command};
+use crate::envelope::Envelope;
+
+/// Colours: success, then one per failure mode in order of frequency.
+const COLOURS: [RGBColor; 7] = [
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
+];
+
+/// The outcome classes of `rows`: "success" first, then the failure modes by frequency.
+fn classes(rows: &[Row]) -> Vec<String> {
+    let mut n: BTreeMap<String, usize> = BTreeMap::new();
+    for r in rows.iter().filter(|r| !r.outcome.success) {
+        *n.entry(class_of(r)).or_default() += 1;
+    }
+    let mut modes: Vec<(String, usize)> = n.into_iter().collect();
+    modes.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    std::iter::once("success".to_string()).chain(modes.into_iter().map(|m| m.0)).collect()
+}
+
+fn class_of(r: &Row) -> String {
+    if r.outcome.success { "success".into() } else { r.outcome.failure.clone().unwrap_or_else(|| "unknown".into()) }
+}
+
+/// The largest CoM offset of a row as a fraction of its side.
+fn com_fraction(r: &Row) -> f64 {
+    (0..3).map(|k| (r.draw.com_m[k] / r.draw.size_m[k]).abs()).fold(0.0, f64::max)
+}
+
+struct Scatter<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    x: fn(&Row) -> f64,
+    y: fn(&Row) -> f64,
+}
+
+fn range_of(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        (lo, hi) = (lo.min(v), hi.max(v));
+    }
+    if !(lo <= hi) {
+        return (0.0, 1.0);
+    }
+    let pad = if hi > lo { 0.04 * (hi - lo) } else { 0.5 };
+    (lo - pad, hi + pad)
+}
+
+fn err(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Success and failure over pairs of parameters, one panel per pair, stacked.
+fn write_scatter(path: &Path, rows: &[Row], panels: &[Scatter]) -> Result<()> {
+    crate::plot::register_font();
+    let classes = classes(rows);
+    let root = BitMapBackend::new(path, (1000, 380 * panels.len() as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    for (p, area) in panels.iter().zip(root.split_evenly((panels.len(), 1))) {
+        let (x0, x1) = range_of(rows.iter().map(p.x));
+        let (y0, y1) = range_of(rows.iter().map(p.y));
+        let mut chart = ChartBuilder::on(&area)
+            .caption(p.title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        chart.configure_mesh().x_desc(p.x_label).y_desc(p.y_label).label_style(("sans-serif", 15)).draw().map_err(err)?;
+        // Successes first, so that the failures are drawn on top.
+        for (k, class) in classes.iter().enumerate() {
+            let colour = COLOURS[k.min(COLOURS.len() - 1)];
+            let size = if k == 0 { 3 } else { 4 };
+            let points: Vec<(f64, f64)> =
+                rows.iter().filter(|r| class_of(r) == *class).map(|r| ((p.x)(r), (p.y)(r))).filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+            let n = points.len();
+            chart
+                .draw_series(points.into_iter().map(|xy| Circle::new(xy, size, colour.filled())))
+                .map_err(err)?
+                .label(format!("{class} ({n})"))
+                .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+}
+
+struct Histogram<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    value: fn(&Row) -> f64,
+    /// A reference line (a limit) at this value.
+    mark: Option<(f64, &'a str)>,
+}
+
+/// Histograms of margins, successes and failures stacked, one panel each.
+fn write_histograms(path: &Path, rows: &[Row], panels: &[Histogram]) -> Result<()> {
+    crate::plot::register_font();
+    const BINS: usize = 40;
+    let root = BitMapBackend::new(path, (1000, 320 * panels.len() as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    for (p, area) in panels.iter().zip(root.split_evenly((panels.len(), 1))) {
+        let values = rows.iter().map(p.value).chain(p.mark.map(|m| m.0));
+        let (x0, x1) = range_of(values);
+        let width = (x1 - x0) / BINS as f64;
+        let mut counts = [[0usize; BINS]; 2];
+        for r in rows {
+            let v = (p.value)(r);
+            if v.is_finite() {
+                let b = (((v - x0) / width) as usize).min(BINS - 1);
+                counts[usize::from(!r.outcome.success)][b] += 1;
+            }
+        }
+        let top = (0..BINS).map(|b| counts[0][b] + counts[1][b]).max().unwrap_or(0).max(1) as f64 * 1.1;
+        let mut chart = ChartBuilder::on(&area)
+            .caption(p.title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, 0.0..top)
+            .map_err(err)?;
+        chart.configure_mesh().x_desc(p.x_label).y_desc("episodes").label_style(("sans-serif", 15)).draw().map_err(err)?;
+        let bar = |b: usize, lo: usize, hi: usize, colour: RGBColor| {
+            let x = x0 + b as f64 * width;
+            Rectangle::new([(x, lo as f64), (x + width, hi as f64)], colour.filled())
+        };
+        let ok = COLOURS[0];
+        let bad = COLOURS[1];
+        chart
+            .draw_series((0..BINS).map(|b| bar(b, 0, counts[0][b], ok)))
+            .map_err(err)?
+            .label("success")
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], ok.filled()));
+        chart
+            .draw_series((0..BINS).map(|b| bar(b, counts[0][b], counts[0][b] + counts[1][b], bad)))
+            .map_err(err)?
+            .label("failed")
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], bad.filled()));
+        if let Some((at, label)) = p.mark {
+            chart
+                .draw_series(DashedLineSeries::new([(at, 0.0), (at, top)], 8, 5, BLACK.stroke_width(2)))
+                .map_err(err)?
+                .label(label)
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+}
+
+/// The report's two figures into `dir`, named `<prefix>outcomes.png` and `<prefix>margins.png`.
+///
+/// # Errors
+/// If a PNG cannot be written.
+pub fn write_figures(dir: &Path, prefix: &str, rows: &[Row]) -> Result<()> {
+    fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    write_scatter(
+        &dir.join(format!("{prefix}outcomes.png")),
+        rows,
+        &[
+            Scatter {
+                title: "outcome over mass × CoM offset",
+                x_label: "mass (kg)",
+                y_label: "largest CoM offset / side",
+                x: |r| r.draw.mass_kg,
+                y: com_fraction,
+            },
+            Scatter { title: "outcome over friction μ (world) × mass", x_label: "μ (world)", y_label: "mass (kg)", x: |r| r.draw.world_mu, y: |r| r.draw.mass_kg },
+            Scatter {
+                title: "outcome over start x × parcel size along the pushing axis",
+                x_label: "start x (m)",
+                y_label: "size x (m)",
+                x: |r| r.draw.start_xy_m[0],
+                y: |r| r.draw.size_m[0],
+            },
+        ],
+    )?;
+    write_histograms(
+        &dir.join(format!("{prefix}margins.png")),
+        rows,
+        &[
+            Histogram { title: "largest slip between the fingertips", x_label: "max slip (mm)", value: |r| 1e3 * r.outcome.max_slip_m, mark: None },
+            Histogram {
+                title: "largest joint velocity over its datasheet limit",
+                x_label: "max |q̇| / limit",
+                value: |r| r.outcome.max_velocity_ratio,
+                mark: Some((1.0, "limit")),
+            },
+            Histogram { title: "peak squeeze commanded", x_label: "peak squeeze f_i (N)", value: |r| r.outcome.peak_squeeze_n, mark: None },
+        ],
+    )
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.1} %", 100.0 * x)
+}
+
+fn interval(ci: [f64; 2]) -> String {
+    format!("[{:.1} %, {:.1} %]", 100.0 * ci[0], 100.0 * ci[1])
+}
+
+/// The ten worst episodes: failures before successes, then the largest final error first (an
+/// episode that never ran counts as the largest).
+pub fn worst(rows: &[Row], n: usize) -> Vec<&Row> {
+    let mut v: Vec<&Row> = rows.iter().collect();
+    let key = |r: &Row| if r.outcome.final_position_error_m.is_nan() { f64::INFINITY } else { r.outcome.final_position_error_m };
+    v.sort_by(|a, b| a.outcome.success.cmp(&b.outcome.success).then(key(b).total_cmp(&key(a))).then(a.index.cmp(&b.index)));
+    v.truncate(n);
+    v
+}
+
+/// The report's Markdown body for one campaign (headed at level `h`), with its figures at
+/// `figures` (relative paths as written into the Markdown).
+pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64, h: &str, figures: [&str; 2]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "{h} Envelope `{}`: {} episodes, seed {seed}\n", envelope.name, s.count);
+    let _ = writeln!(md, "| episodes | failures | failure rate | 95 % (Wilson) |\n|---|---|---|---|");
+    let _ = writeln!(md, "| {} | {} | {} | {} |\n", s.count, s.failures, pct(s.failure_rate), interval(s.failure_rate_ci95));
+    if !s.by_failure.is_empty() {
+        let _ = writeln!(md, "| failure mode | episodes | share of all |\n|---|---|---|");
+        let mut modes: Vec<(&String, &u64)> = s.by_failure.iter().collect();
+        modes.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        for (m, k) in modes {
+            let _ = writeln!(md, "| {m} | {k} | {} |", pct(*k as f64 / s.count as f64));
+        }
+        md.push('\n');
+    }
+    let _ = writeln!(
+        md,
+        "Joint velocities: {} of {} episodes ({}) went past a datasheet limit at some instant. Counting such an episode as failed \
+         (as an enforced limit will), the failure rate is {} {}.\n",
+        s.velocity_limit_exceeded,
+        s.count,
+        pct(s.velocity_limit_exceeded as f64 / s.count.max(1) as f64),
+        pct(s.failure_rate_with_velocity_limit),
+        interval(s.failure_rate_with_velocity_limit_ci95)
+    );
+    if !s.not_applied.is_empty() {
+        let _ = writeln!(md, "**Not yet applied by the episode runner** (drawn and recorded, but the episodes ran without them):\n");
+        for n in &s.not_applied {
+            let _ = writeln!(md, "- {n}");
+        }
+        md.push('\n');
+    }
+    let _ = writeln!(md, "The envelope, resolved:\n\n```json\n{}\n```\n", serde_json::to_string_pretty(&s.envelope).unwrap_or_default());
+    if let Some(eps) = s.episodes_per_second {
+        let _ = writeln!(
+            md,
+            "Throughput of this run: {eps:.2} episodes/s on {} job(s), controller `{}`, plant `{}` ({} episodes in {:.0} s).\n",
+            s.jobs, s.controller, s.plant, s.episodes_run, s.wall_time_s
+        );
+    }
+    let _ = writeln!(md, "Where the failures lie:\n\n![outcomes]({})\n", figures[0]);
+    let _ = writeln!(md, "The margins (successes green, failures red, stacked):\n\n![margins]({})\n", figures[1]);
+    let _ = writeln!(md, "The ten worst episodes (failures first, then by final placement error):\n");
+    let _ = writeln!(
+        md,
+        "| index | outcome | mass (kg) | size (m) | CoM (mm) | start (m) | μ world | final error (mm) | max slip (mm) | max \\|q̇\\|/limit | replay |\n|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in worst(rows, 10) {
+        let d = &r.draw;
+        let o = &r.outcome;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.2} | {:.3} × {:.3} × {:.3} | ({:.0}, {:.0}, {:.0}) | ({:.3}, {:.3}) | {:.2} | {:.1} | {:.1} | {:.2} | `{}` |",
+            r.index,
+            class_of(r),
+            d.mass_kg,
+            d.size_m[0],
+            d.size_m[1],
+            d.size_m[2],
+            1e3 * d.com_m[0],
+            1e3 * d.com_m[1],
+            1e3 * d.com_m[2],
+            d.start_xy_m[0],
+            d.start_xy_m[1],
+            d.world_mu,
+            1e3 * o.final_position_error_m,
+            1e3 * o.max_slip_m,
+            o.max_velocity_ratio,
+            replay_command(envelope, seed, r.index, &s.controller)
+        );
+    }
+    md.push('\n');
+    md
+}
+
+/// `report.md` and its figures (`figures/`) into a campaign's folder.
+///
+/// # Errors
+/// If a file cannot be written.
+pub fn write_report(dir: &Path, rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64) -> Result<()> {
+    write_figures(&dir.join("figures"), "", rows)?;
+    let mut md = format!(
+        "# Campaign report\n\nWritten by `parcel-lift campaign --envelope {} --count {} --seed {seed} --controller {} --out {}`.\n\n",
+        envelope.source,
+        s.count,
+        s.controller,
+        dir.display()
+    );
+    md += &section(rows, s, envelope, seed, "##", ["figures/outcomes.png", "figures/margins.png"]);
+    fs::write(dir.join("report.md"), md).with_context(|| format!("cannot write {}", dir.join("report.md").display()))
+}
