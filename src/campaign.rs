@@ -575,7 +575,14 @@ pub fn run_campaign(c: &Campaign) -> Result<CampaignSummary> {
     if rows.len() as u64 != total {
         bail!("{} holds {} of the {total} episodes of {}..{}", c.out.join(JOURNAL).display(), rows.len(), c.indices.start, c.indices.end);
     }
-    let summary = summarize(&rows, c, todo.len() as u64, wall_time_s);
+    let mut summary = summarize(&rows, c, todo.len() as u64, wall_time_s);
+    if todo.is_empty() {
+        // Nothing ran: the throughput is that of the run that wrote these rows.
+        let earlier: Option<CampaignSummary> = fs::read_to_string(c.out.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+        if let Some(e) = earlier.filter(|e| e.count == summary.count && e.seed == summary.seed) {
+            (summary.episodes_per_second, summary.episodes_run, summary.wall_time_s, summary.jobs) = (e.episodes_per_second, e.episodes_run, e.wall_time_s, e.jobs);
+        }
+    }
     write_outputs(&c.out, &rows, &summary)?;
     if c.indices == (0..c.count) {
         crate::campaign_report::write_report(&c.out, &rows, &summary, &c.envelope, c.seed)?;

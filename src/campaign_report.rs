@@ -72,7 +72,7 @@ fn err(e: impl std::fmt::Display) -> anyhow::Error {
 fn write_scatter(path: &Path, rows: &[Row], panels: &[Scatter]) -> Result<()> {
     crate::plot::register_font();
     let classes = classes(rows);
-    let root = BitMapBackend::new(path, (1000, 380 * panels.len() as u32)).into_drawing_area();
+    let root = BitMapBackend::new(path, (900, 340 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     for (p, area) in panels.iter().zip(root.split_evenly((panels.len(), 1))) {
         let (x0, x1) = range_of(rows.iter().map(p.x));
@@ -84,7 +84,8 @@ fn write_scatter(path: &Path, rows: &[Row], panels: &[Scatter]) -> Result<()> {
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
-        chart.configure_mesh().x_desc(p.x_label).y_desc(p.y_label).label_style(("sans-serif", 15)).draw().map_err(err)?;
+        chart.configure_mesh()
+            .light_line_style(WHITE).x_desc(p.x_label).y_desc(p.y_label).label_style(("sans-serif", 15)).draw().map_err(err)?;
         // Successes first, so that the failures are drawn on top.
         for (k, class) in classes.iter().enumerate() {
             let colour = COLOURS[k.min(COLOURS.len() - 1)];
@@ -122,7 +123,7 @@ struct Histogram<'a> {
 fn write_histograms(path: &Path, rows: &[Row], panels: &[Histogram]) -> Result<()> {
     crate::plot::register_font();
     const BINS: usize = 40;
-    let root = BitMapBackend::new(path, (1000, 320 * panels.len() as u32)).into_drawing_area();
+    let root = BitMapBackend::new(path, (900, 300 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     for (p, area) in panels.iter().zip(root.split_evenly((panels.len(), 1))) {
         let values = rows.iter().map(p.value).chain(p.mark.map(|m| m.0));
@@ -144,7 +145,8 @@ fn write_histograms(path: &Path, rows: &[Row], panels: &[Histogram]) -> Result<(
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, 0.0..top)
             .map_err(err)?;
-        chart.configure_mesh().x_desc(p.x_label).y_desc("episodes").label_style(("sans-serif", 15)).draw().map_err(err)?;
+        chart.configure_mesh()
+            .light_line_style(WHITE).x_desc(p.x_label).y_desc("episodes").label_style(("sans-serif", 15)).draw().map_err(err)?;
         let bar = |b: usize, lo: usize, hi: usize, colour: RGBColor| {
             let x = x0 + b as f64 * width;
             Rectangle::new([(x, lo as f64), (x + width, hi as f64)], colour.filled())
@@ -223,6 +225,11 @@ pub fn write_figures(dir: &Path, prefix: &str, rows: &[Row]) -> Result<()> {
     )
 }
 
+/// A number to `digits` decimals, or a dash for an episode that never ran.
+fn dash(x: f64, digits: usize) -> String {
+    if x.is_finite() { format!("{x:.digits$}") } else { "–".into() }
+}
+
 fn pct(x: f64) -> String {
     format!("{:.1} %", 100.0 * x)
 }
@@ -274,12 +281,27 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
         }
         md.push('\n');
     }
-    let _ = writeln!(md, "The envelope, resolved:\n\n```json\n{}\n```\n", serde_json::to_string_pretty(&s.envelope).unwrap_or_default());
+    let _ = writeln!(md, "The envelope, resolved (a number is fixed, `uniform` drawn, `world` the world's value):\n\n| key | value |\n|---|---|");
+    if let Some(o) = s.envelope.as_object() {
+        for (k, v) in o {
+            let _ = writeln!(md, "| `{k}` | `{}` |", serde_json::to_string(v).unwrap_or_default());
+        }
+    }
+    md.push('\n');
     if let Some(eps) = s.episodes_per_second {
         let _ = writeln!(
             md,
             "Throughput of this run: {eps:.2} episodes/s on {} job(s), controller `{}`, plant `{}` ({} episodes in {:.0} s).\n",
             s.jobs, s.controller, s.plant, s.episodes_run, s.wall_time_s
+        );
+    }
+    let ran: Vec<f64> = rows.iter().filter(|r| r.outcome.sim_time_s > 0.0).map(|r| r.outcome.wall_time_s).collect();
+    if !ran.is_empty() {
+        let _ = writeln!(
+            md,
+            "Mean wall time of an episode that ran: {:.3} s on one job (the plant's scene built, the controller loaded, {:.1} s simulated on average).\n",
+            ran.iter().sum::<f64>() / ran.len() as f64,
+            rows.iter().filter(|r| r.outcome.sim_time_s > 0.0).map(|r| r.outcome.sim_time_s).sum::<f64>() / ran.len() as f64
         );
     }
     let _ = writeln!(md, "Where the failures lie:\n\n![outcomes]({})\n", figures[0]);
@@ -294,7 +316,7 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
         let o = &r.outcome;
         let _ = writeln!(
             md,
-            "| {} | {} | {:.2} | {:.3} × {:.3} × {:.3} | ({:.0}, {:.0}, {:.0}) | ({:.3}, {:.3}) | {:.2} | {:.1} | {:.1} | {:.2} | `{}` |",
+            "| {} | {} | {:.2} | {:.3} × {:.3} × {:.3} | ({:.0}, {:.0}, {:.0}) | ({:.3}, {:.3}) | {:.2} | {} | {} | {} | `{}` |",
             r.index,
             class_of(r),
             d.mass_kg,
@@ -307,9 +329,9 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
             d.start_xy_m[0],
             d.start_xy_m[1],
             d.world_mu,
-            1e3 * o.final_position_error_m,
-            1e3 * o.max_slip_m,
-            o.max_velocity_ratio,
+            dash(1e3 * o.final_position_error_m, 1),
+            dash(1e3 * o.max_slip_m, 1),
+            dash(o.max_velocity_ratio, 2),
             replay_command(envelope, seed, r.index, &s.controller)
         );
     }
