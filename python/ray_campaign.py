@@ -135,7 +135,7 @@ def main(argv=None):
     ap.add_argument("--address", default="local", help="`local` (a private Ray here), `auto` or HOST:PORT of a cluster")
     ap.add_argument("--cpus", type=int, default=None, help="CPUs of the private Ray with --address local (default: all)")
     ap.add_argument("--out", default="out/ray-campaign")
-    ap.add_argument("--controller", choices=["fmu", "native"], default="fmu")
+    ap.add_argument("--controller", choices=["fmu", "native"], default="native", help="as `parcel-lift campaign --controller`")
     ap.add_argument("--fmu", default=str(ROOT / "target/fmu/parcel_lift_controller.fmu"), help="the FMU, at this path on every node")
     ap.add_argument("--plant", default="mujoco")
     ap.add_argument("--bin", default=None, help="the parcel-lift binary, at this path on every node")

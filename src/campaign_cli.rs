@@ -62,9 +62,11 @@ pub struct CampaignArgs {
     /// Run episode INDEX alone, as `run` does (time series, plot, summary), and its row.
     #[arg(long)]
     pub replay: Option<u64>,
-    /// Which controller the episodes step: its FMU (as `run`) or the same library in-process
-    /// (bitwise the same episodes, no FMU file needed).
-    #[arg(long, value_enum, default_value = "fmu")]
+    /// Which controller the episodes step: the library in-process (the default: bitwise the
+    /// same rows as the FMU, faster, and memory flat in N; each FMU episode unpacks and loads
+    /// the FMU anew, and the process's resident size grows by about 30 kB per FMU episode) or
+    /// its FMU, as `run` steps it.
+    #[arg(long, value_enum, default_value = "native")]
     pub controller: ControllerKind,
     /// The FMU for `--controller fmu` (written by `cargo xtask fmu`).
     #[arg(long, default_value = crate::fmu_backend::DEFAULT_FMU)]
@@ -94,7 +96,8 @@ pub struct CampaignReportArgs {
     /// The Markdown report; its figures go to a folder of the same name without `.md`.
     #[arg(long, default_value = "docs/campaign.md")]
     pub report: PathBuf,
-    #[arg(long, value_enum, default_value = "fmu")]
+    /// Which controller the episodes step (as `campaign --controller`).
+    #[arg(long, value_enum, default_value = "native")]
     pub controller: ControllerKind,
     #[arg(long, default_value = crate::fmu_backend::DEFAULT_FMU)]
     pub fmu: PathBuf,

@@ -238,12 +238,13 @@ fn interval(ci: [f64; 2]) -> String {
     format!("[{:.1} %, {:.1} %]", 100.0 * ci[0], 100.0 * ci[1])
 }
 
-/// The ten worst episodes: failures before successes, then the largest final error first (an
-/// episode that never ran counts as the largest).
+/// The `n` worst episodes: failures that ran, the largest final error first, then those the
+/// controller refused (out of reach: nothing to debug in a time series), then successes.
 pub fn worst(rows: &[Row], n: usize) -> Vec<&Row> {
     let mut v: Vec<&Row> = rows.iter().collect();
-    let key = |r: &Row| if r.outcome.final_position_error_m.is_nan() { f64::INFINITY } else { r.outcome.final_position_error_m };
-    v.sort_by(|a, b| a.outcome.success.cmp(&b.outcome.success).then(key(b).total_cmp(&key(a))).then(a.index.cmp(&b.index)));
+    let rank = |r: &Row| if r.outcome.success { 2 } else if r.outcome.final_position_error_m.is_nan() { 1 } else { 0 };
+    let error = |r: &Row| if r.outcome.final_position_error_m.is_nan() { 0.0 } else { r.outcome.final_position_error_m };
+    v.sort_by(|a, b| rank(a).cmp(&rank(b)).then(error(b).total_cmp(&error(a))).then(a.index.cmp(&b.index)));
     v.truncate(n);
     v
 }
@@ -306,7 +307,7 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
     }
     let _ = writeln!(md, "Where the failures lie:\n\n![outcomes]({})\n", figures[0]);
     let _ = writeln!(md, "The margins (successes green, failures red, stacked):\n\n![margins]({})\n", figures[1]);
-    let _ = writeln!(md, "The ten worst episodes (failures first, then by final placement error):\n");
+    let _ = writeln!(md, "The ten worst episodes (failures that ran, by final placement error; then those out of reach):\n");
     let _ = writeln!(
         md,
         "| index | outcome | mass (kg) | size (m) | CoM (mm) | start (m) | μ world | final error (mm) | max slip (mm) | max \\|q̇\\|/limit | replay |\n|---|---|---|---|---|---|---|---|---|---|---|"
