@@ -113,10 +113,11 @@ fn shards_and_a_replay_give_the_rows_of_one_run_bit_for_bit() {
 
 #[test]
 fn a_campaign_killed_mid_run_resumes_with_every_index_exactly_once() {
-    let count: u64 = 6;
+    // Enough episodes that the kill lands well before the end even on a loaded machine.
+    let count: u64 = 10;
     let out = temp_dir("kill");
     let args = |resume: bool| {
-        let mut a: Vec<String> = ["campaign", "--envelope", SHORT, "--count", "6", "--seed", "9", "--jobs", "1", "--controller", "native", "--out"]
+        let mut a: Vec<String> = ["campaign", "--envelope", SHORT, "--count", "10", "--seed", "9", "--jobs", "1", "--controller", "native", "--out"]
             .iter()
             .map(|s| s.to_string())
             .collect();
@@ -158,7 +159,7 @@ fn a_campaign_killed_mid_run_resumes_with_every_index_exactly_once() {
     indices.sort_unstable();
     assert_eq!(indices, (0..count).collect::<Vec<_>>());
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["count"], 6);
+    assert_eq!(summary["count"], 10);
     assert_eq!(summary["episodes_run"].as_u64().unwrap() as usize, count as usize - done_before);
     // Rows are the same as a fresh run's (the resumed rows come from the same function of (seed, i)).
     let rows = rows_of(&out);
