@@ -4,10 +4,9 @@
 //! reported beside the thesis's printed numbers.
 
 use std::collections::BTreeMap;
-use std::fs::{self, OpenOptions};
-use std::io::Write;
+use std::fs;
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 
 use anyhow::{Context, Result, bail};
 use controller_fmu::control::force_closure::Eq34Form;
@@ -18,6 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::fmu_backend::{ControllerKind, controller_backend};
+use crate::journal::Journal;
 use crate::limits::{LimitMode, VelocityStop};
 use crate::master::{Episode, Scenario, run_episode, torque_limits, velocity_limits};
 use crate::plants::{PlantKind, new_plant};
@@ -272,14 +272,12 @@ pub struct GridOptions<'a> {
 pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOptions) -> Result<Vec<CellResult>> {
     let dir = opts.out.join(name);
     fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let journal = dir.join("cells.jsonl");
+    let (journal, lines) = Journal::open(&dir.join("cells.jsonl"), opts.resume)?;
     let mut done: BTreeMap<(usize, Variant), CellResult> = BTreeMap::new();
-    if opts.resume && journal.is_file() {
-        for r in read_journal(&journal)? {
-            done.insert((r.index, r.variant), r);
-        }
-    } else if journal.exists() {
-        fs::remove_file(&journal)?;
+    for (k, line) in lines.iter().enumerate() {
+        let r: CellResult = serde_json::from_str(line)
+            .with_context(|| format!("{} is damaged at line {}; rerun without --resume", journal.path().display(), k + 1))?;
+        done.insert((r.index, r.variant), r);
     }
     let todo: Vec<(usize, Variant)> = variants
         .iter()
@@ -289,14 +287,12 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
     let bar = ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr());
     bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} cells, {eta} left").expect("valid template"));
     bar.set_prefix(name.to_string());
-    let file = Mutex::new(OpenOptions::new().create(true).append(true).open(&journal)?);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.max(1)).build()?;
     let fresh: Vec<Result<CellResult>> = pool.install(|| {
         todo.par_iter()
             .map(|&(i, v)| {
                 let r = run_cell(i, &cells[i], &v);
-                let line = serde_json::to_string(&r)? + "\n";
-                file.lock().expect("journal lock").write_all(line.as_bytes())?;
+                journal.append(&serde_json::to_string(&r)?)?;
                 bar.inc(1);
                 Ok(r)
             })
@@ -309,24 +305,6 @@ pub fn run_grid(name: &str, cells: &[Cell], variants: &[Variant], opts: &GridOpt
     }
     let results: Vec<CellResult> = done.into_values().collect();
     write_grid_reports(&dir, &results)?;
-    Ok(results)
-}
-
-/// The finished cells of a journal. A run killed while it wrote a line leaves that line without
-/// its newline: it is cut off the file (its cell runs again), so that the lines appended next
-/// start on a line of their own. A complete line that does not parse is an error.
-fn read_journal(journal: &Path) -> Result<Vec<CellResult>> {
-    let bytes = fs::read(journal).with_context(|| format!("cannot read {}", journal.display()))?;
-    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    let mut results = Vec::new();
-    for (k, line) in bytes[..complete].split(|&b| b == b'\n').enumerate().filter(|(_, l)| !l.is_empty()) {
-        let r: CellResult = serde_json::from_slice(line)
-            .with_context(|| format!("{} is damaged at line {}; rerun without --resume", journal.display(), k + 1))?;
-        results.push(r);
-    }
-    if complete < bytes.len() {
-        OpenOptions::new().write(true).open(journal)?.set_len(complete as u64)?;
-    }
     Ok(results)
 }
 
