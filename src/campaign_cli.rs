@@ -74,6 +74,10 @@ pub struct CampaignArgs {
     /// Which physics engine the episodes run on.
     #[arg(long, value_enum, default_value_t = PlantKind::Mujoco)]
     pub plant: PlantKind,
+    /// After the campaign, render videos of its K worst episodes (failures that ran, the
+    /// largest final error first) into `<out>/videos/`, linked from `<out>/report.md`.
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub video_worst: usize,
 }
 
 /// `parcel-lift campaign-report`: both built-in envelopes, and docs/campaign.md from them.
@@ -184,6 +188,9 @@ pub fn run(args: CampaignArgs) -> Result<()> {
     let out = args.out.unwrap_or_else(|| PathBuf::from("out/campaign"));
     let c = Campaign { envelope, seed: args.seed, count, indices, jobs: jobs_of(args.jobs)?, out: out.clone(), resume: args.resume, runner };
     let s = run_campaign(&c)?;
+    if args.video_worst > 0 {
+        render_worst(&c, args.video_worst)?;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {
@@ -230,4 +237,35 @@ pub fn report(args: CampaignReportArgs) -> Result<()> {
     std::fs::write(&args.report, md).with_context(|| format!("cannot write {}", args.report.display()))?;
     println!("wrote {}", args.report.display());
     Ok(())
+}
+
+/// Videos of the `k` worst episodes of campaign `c`, rerun one by one (episode i depends on
+/// (seed, i) alone, so the rerun is the campaign's episode), into `<out>/videos/`, and a section
+/// linking them appended to `<out>/report.md`.
+fn render_worst(c: &Campaign, k: usize) -> Result<()> {
+    use std::fmt::Write as _;
+    let text = std::fs::read_to_string(c.out.join("episodes.csv")).with_context(|| format!("cannot read {}", c.out.join("episodes.csv").display()))?;
+    let rows: Vec<crate::campaign::Row> = text.lines().skip(1).filter_map(crate::campaign::Row::parse_csv).collect();
+    let worst: Vec<_> = crate::campaign_report::worst(&rows, k).into_iter().filter(|r| !r.outcome.success).collect();
+    let dir = c.out.join("videos");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut md = String::from("\n## Videos of the worst episodes\n\n");
+    for (rank, row) in worst.iter().enumerate() {
+        let scenario = c.envelope.scenario(&row.draw);
+        let (_, episode, why) = c.runner.run(&c.envelope, &row.draw);
+        let failure = row.outcome.failure.as_deref().unwrap_or("?");
+        let Some(episode) = episode else {
+            let _ = writeln!(md, "- episode {}: {failure}, not rendered ({})", row.index, why.unwrap_or_default());
+            continue;
+        };
+        let name = format!("worst-{:02}-episode-{}.mp4", rank + 1, row.index);
+        let options = crate::video::RenderOptions { video: Some(dir.join(&name)), ..crate::video::RenderOptions::default() };
+        crate::video::render_episode(&scenario, &episode, &options)?;
+        eprintln!("campaign: wrote {}", dir.join(&name).display());
+        let _ = writeln!(md, "- [episode {}](videos/{name}): {failure}, final error {:.3} m", row.index, row.outcome.final_position_error_m);
+    }
+    let report = c.out.join("report.md");
+    let mut text = std::fs::read_to_string(&report).unwrap_or_default();
+    text += &md;
+    std::fs::write(&report, text).with_context(|| format!("cannot write {}", report.display()))
 }
