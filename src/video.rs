@@ -360,8 +360,9 @@ fn overlay_lines(scenario: &Scenario, s: &Sample, label: Option<&str>, episode_f
         None => format!("t = {:.2} s   phase: {phase}", s.inputs.time),
     };
     lines.push((head, white));
-    let [f1, f2] = s.inputs.normal_force;
-    let [d1, d2] = s.outputs.force_desired;
+    // Adding +0.0 turns a −0.0 (no contact) into 0.0, so the overlay never reads "-0 N".
+    let [f1, f2] = s.inputs.normal_force.map(|f| f + 0.0);
+    let [d1, d2] = s.outputs.force_desired.map(|f| f + 0.0);
     lines.push((format!("squeeze {f1:.0} N | {f2:.0} N   (desired {d1:.0} | {d2:.0} N)"), white));
     lines.push((format!("mass estimate {:.2} kg   (true {:.2} kg)", s.outputs.mass_estimate, scenario.scene.parcel_mass), white));
     match (s.outputs.failure, episode_failure) {
