@@ -22,7 +22,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
-use crate::envelope::{Draw, Envelope, Limits, SensorNoise, Timing};
+use crate::envelope::{Draw, Envelope, Timing};
+use crate::limits::LimitMode;
+use crate::sensors::SensorNoise;
 use crate::error::InputError;
 use crate::fmu_backend::{ControllerKind, controller_backend};
 use crate::journal::Journal;
@@ -179,10 +181,10 @@ fn noise_name(n: SensorNoise) -> &'static str {
     }
 }
 
-fn limits_name(l: Limits) -> &'static str {
+fn limits_name(l: LimitMode) -> &'static str {
     match l {
-        Limits::Enforce => "enforce",
-        Limits::Report => "report",
+        LimitMode::Enforce => "enforce",
+        LimitMode::Report => "report",
     }
 }
 
@@ -277,8 +279,8 @@ impl Row {
             _ => return None,
         };
         let limits = match f[19] {
-            "enforce" => Limits::Enforce,
-            "report" => Limits::Report,
+            "enforce" => LimitMode::Enforce,
+            "report" => LimitMode::Report,
             _ => return None,
         };
         let draw = Draw {

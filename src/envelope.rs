@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
 use crate::error::InputError;
+use crate::limits::LimitMode;
 use crate::master::Scenario;
+use crate::sensors::{SensorNoise, SensorSpec};
 
 /// The built-in envelopes, by name.
 pub const BUILT_IN: [(&str, &str); 2] =
@@ -85,25 +87,6 @@ pub enum Timing {
     Fastest,
 }
 
-/// The pose and force sensors' noise.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SensorNoise {
-    Off,
-    /// 2 mm, 1°, 30 Hz, 2 steps of latency, 1 N (issue 13; not yet in the episode runner).
-    Nominal,
-}
-
-/// Whether the datasheet joint limits end an episode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Limits {
-    /// A joint past its velocity limit ends the episode (issue 13; until the runner does it,
-    /// the campaign reports the rate with the limit applied after the fact).
-    Enforce,
-    /// Limits are only reported.
-    Report,
-}
 
 /// A parcel envelope.
 #[derive(Clone, Debug, PartialEq)]
@@ -128,7 +111,7 @@ pub struct Envelope {
     pub world_mu_t_m: Dist,
     pub belief_mu_t_m: Dist,
     pub sensor_noise: SensorNoise,
-    pub limits: Limits,
+    pub limits: LimitMode,
     /// The scenario the draws are applied to (its TOML table, if the envelope has one).
     pub base_table: Option<toml::Table>,
     pub base: Scenario,
@@ -297,7 +280,7 @@ impl Envelope {
             world_mu_t_m: dist("world_mu_t_m", s.torsional_friction, false, Domain::NonNegative)?,
             belief_mu_t_m: dist("belief_mu_t_m", base.controller.force_closure.mu_torsion, true, Domain::NonNegative)?,
             sensor_noise: word("sensor_noise").map_or(Ok(SensorNoise::Off), |v| parse_word(source, "sensor_noise", v, "\"off\", \"nominal\""))?,
-            limits: word("limits").map_or(Ok(Limits::Enforce), |v| parse_word(source, "limits", v, "\"enforce\", \"report\""))?,
+            limits: word("limits").map_or(Ok(LimitMode::Enforce), |v| parse_word(source, "limits", v, "\"enforce\", \"report\""))?,
             base_table,
             base,
         })
@@ -339,12 +322,6 @@ impl Envelope {
         }
         if self.timing == Timing::Fastest {
             v.push(format!("timing = fastest: not in the controller yet; the trajectory runs for duration_s = {} s", self.duration_s.to_json()));
-        }
-        if self.sensor_noise == SensorNoise::Nominal {
-            v.push("sensor_noise = nominal: no sensor model in the master yet; the controller reads exact poses and forces (noise_seed is recorded for it)".into());
-        }
-        if self.limits == Limits::Enforce {
-            v.push("limits = enforce: the runner does not stop an episode at a joint-velocity limit yet; `failure` is the runner's, and the summary adds the rate with a velocity-limit breach counted as a failure after the fact".into());
         }
         v
     }
@@ -395,8 +372,8 @@ impl Envelope {
         }
     }
 
-    /// The scenario of a draw: the base with the draw's world in `[scene]` and its beliefs in
-    /// the controller, kept after [`Scenario::consistent`] (which copies the scene's μ, μ_t).
+    /// The scenario of a draw: the base with the draw's world in `[scene]`, its beliefs in the
+    /// controller, its limit mode and its sensors (seeded with the draw's noise seed).
     pub fn scenario(&self, d: &Draw) -> Scenario {
         let mut sc = self.base.clone();
         let s = &mut sc.scene;
@@ -407,10 +384,11 @@ impl Envelope {
         s.mu = d.world_mu;
         s.torsional_friction = d.world_mu_t_m;
         sc.controller.trajectory.duration = d.duration_s;
-        let mut sc = sc.consistent();
         sc.controller.force_closure.mu = d.belief_mu;
         sc.controller.force_closure.mu_torsion = d.belief_mu_t_m;
-        sc
+        sc.limits = d.limits;
+        sc.sensors = SensorSpec::named(d.sensor_noise, d.noise_seed);
+        sc.consistent()
     }
 }
 
@@ -435,7 +413,7 @@ pub struct Draw {
     pub belief_mu_t_m: f64,
     pub sensor_noise: SensorNoise,
     pub noise_seed: u64,
-    pub limits: Limits,
+    pub limits: LimitMode,
 }
 
 #[cfg(test)]
@@ -504,6 +482,17 @@ mod tests {
         assert_eq!(d.belief_mu, d.world_mu);
         assert_eq!(d.mass_kg, 3.0);
         assert_eq!(e.name, "x");
-        assert!(e.not_applied().iter().any(|n| n.starts_with("limits")));
+        assert!(e.not_applied().is_empty(), "{:?}", e.not_applied());
+        // The draw's limit mode and sensors reach the scenario; the beliefs are kept.
+        let sc = e.scenario(&d);
+        assert_eq!(sc.limits, LimitMode::Enforce);
+        assert!(sc.sensors.is_off());
+        assert_eq!(sc.controller.force_closure.mu, d.world_mu);
+        let w = Envelope::load("warehouse").unwrap();
+        let (dw, sw) = { let d = w.draw(1, 2); (d, w.scenario(&d)) };
+        assert_eq!(sw.sensors, SensorSpec::named(SensorNoise::Nominal, dw.noise_seed));
+        assert_eq!(sw.controller.force_closure.mu, 0.8);
+        assert_eq!(sw.scene.mu, dw.world_mu);
+        assert!(w.not_applied().iter().any(|n| n.starts_with("yaw")));
     }
 }

@@ -32,8 +32,9 @@ pub struct SensorSpec {
     pub force_sigma_n: f64,
 }
 
-/// `--sensor-noise`: the two named sensor sets.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+/// `--sensor-noise` (and an envelope's `sensor_noise`): the two named sensor sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum SensorNoise {
     /// The plant's truth.
     Off,
