@@ -4,7 +4,6 @@
 
 use nalgebra::{Matrix4, SMatrix, SVector, Vector3};
 
-use super::estimator::payload_regressor;
 use super::hybrid::{ArmDynamics, HybridTorques};
 use crate::model::{ModelState, se3};
 
@@ -26,17 +25,16 @@ pub struct ArmEval {
     pub bias_robot: SVector<f64, 7>,
 }
 
-/// What the evaluation needs besides the model state.
+/// The payload the model carries at the contact.
 #[derive(Clone, Copy, Debug)]
 pub struct Payload {
-    /// Mass the model carries at the contact (kg): eqs. 3.40–3.41.
+    /// Its mass (kg): eqs. 3.40–3.41.
     pub mass: f64,
-    /// Whether the payload's inertia enters M̂ too (eq. 3.40), or only its weight ĝ.
+    /// Whether its inertia enters M̂ too (eq. 3.40), or only its weight ĝ.
     pub inertia: bool,
-    /// The arm's push direction (world) and the fingertip radius: where the contact is.
-    pub push: Vector3<f64>,
-    pub fingertip_radius: f64,
-    pub gravity: Vector3<f64>,
+    /// g_1(θ) (eq. 3.38): the joint torques that hold a unit mass at the contact, from
+    /// [`payload_regressor`](super::estimator::payload_regressor) with a = 0.
+    pub unit_weight: SVector<f64, 7>,
 }
 
 impl ArmEval {
@@ -50,8 +48,6 @@ impl ArmEval {
         }
         let mass_matrix_robot = *state.mass_matrix();
         let payload_inertia = state.payload_mass_matrix();
-        // g_1(θ) (eq. 3.38): the weight of a unit mass hanging on the fingertip at the contact.
-        let gravity_unit_payload = payload_regressor(kin.jacobian_body(), kin.pose_world(), &payload.push, payload.fingertip_radius, &-payload.gravity);
         let inertia_payload = if payload.inertia { payload.mass } else { 0.0 };
         Self {
             q: *kin.theta(),
@@ -59,7 +55,7 @@ impl ArmEval {
             pose: *kin.pose_world(),
             jacobian_body: *kin.jacobian_body(),
             mass_matrix: mass_matrix_robot + payload_inertia * inertia_payload, // eq. 3.40
-            bias: bias_robot + gravity_unit_payload * payload.mass,             // eq. 3.41
+            bias: bias_robot + payload.unit_weight * payload.mass,             // eq. 3.41
             mass_matrix_robot,
             bias_robot,
         }
@@ -153,12 +149,13 @@ mod tests {
         let q = SVector::<f64, 7>::from([0.3, 0.8, 0.0, -1.2, 0.1, 0.9, -0.2]);
         let qd = SVector::<f64, 7>::from([0.1, -0.2, 0.0, 0.3, 0.0, 0.1, 0.2]);
         let state = arm.state(&q);
-        let none = Payload { mass: 0.0, inertia: false, push: Vector3::x(), fingertip_radius: 0.04, gravity: Vector3::new(0.0, 0.0, -9.81) };
+        let kin = state.kinematics();
+        let g1 = crate::control::estimator::payload_regressor(kin.jacobian_body(), kin.pose_world(), &Vector3::x(), 0.04, &Vector3::new(0.0, 0.0, 9.81));
+        let none = Payload { mass: 0.0, inertia: false, unit_weight: g1 };
         let bare = ArmEval::new(&state, &qd, None, &none);
         assert_eq!(bare.mass_matrix, *state.mass_matrix());
         assert_eq!(bare.bias, *state.gravity_forces());
         let light = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, ..none });
-        let g1 = payload_regressor(&bare.jacobian_body, &bare.pose, &Vector3::x(), 0.04, &Vector3::new(0.0, 0.0, 9.81));
         assert!((light.bias - bare.bias - g1 * 2.0).amax() < 1e-12);
         assert_eq!(light.mass_matrix, bare.mass_matrix, "no inertia without `inertia`");
         let heavy = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, inertia: true, ..none });

@@ -88,7 +88,7 @@ mod tests {
     fn eval_at(q: [f64; 7], qd: [f64; 7]) -> ArmEval {
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
         let state = arm.state(&SVector::from(q));
-        let payload = Payload { mass: 0.0, inertia: false, push: Vector3::x(), fingertip_radius: 0.04, gravity: Vector3::new(0.0, 0.0, -9.81) };
+        let payload = Payload { mass: 0.0, inertia: false, unit_weight: SVector::zeros() };
         ArmEval::new(&state, &SVector::from(qd), None, &payload)
     }
 

@@ -9,12 +9,12 @@
 //!                                               slip)    3.3–3.8)   3.39/4.1)     slip)      task, hold)
 //! ```
 
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, joint_space_torques, task_space_torques};
-use super::estimator::{EstimatorContext, EstimatorState};
+use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::force_closure::{SqueezeDemand, reference_x, required_internal_force, squeeze_and_push, squeeze_mass};
 use super::grip::{GripState, HeldParcel};
 use super::hybrid::HybridState;
@@ -144,12 +144,14 @@ impl Controller {
         let m_hat = s.estimator.mass_estimate();
         let adaptive = p.estimator.adaptive;
         let mass = squeeze_mass(p.squeeze_mass, p.squeeze_mass_kg, p.squeeze_margin, carrying, m_hat);
-        let payload = |arm: usize| Payload {
-            mass: if adaptive && carrying { 0.5 * m_hat } else { 0.0 },
-            inertia: p.estimator.payload_inertia,
-            push: plan.push[arm],
-            fingertip_radius: p.fingertip_radius,
-            gravity: p.gravity.into(),
+        let payload = |arm: usize| {
+            let kin = models[arm].kinematics();
+            let weight = -Vector3::from(p.gravity);
+            Payload {
+                mass: if adaptive && carrying { 0.5 * m_hat } else { 0.0 },
+                inertia: p.estimator.payload_inertia,
+                unit_weight: payload_regressor(kin.jacobian_body(), kin.pose_world(), &plan.push[arm], p.fingertip_radius, &weight),
+            }
         };
         let evals = [0, 1].map(|arm| {
             let coriolis = p.coriolis.then(|| plan.models[arm].coriolis_forces(&models[arm], &qd[arm]));

@@ -281,7 +281,7 @@ mod tests {
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
         let q = SVector::<f64, 7>::from([0.3, 0.8, 0.0, -1.2, 0.1, 0.9, -0.2]);
         let state = arm.state(&q);
-        let payload = Payload { mass: 0.0, inertia: false, push: Vector3::x(), fingertip_radius: params.fingertip_radius, gravity: Vector3::from(params.gravity) };
+        let payload = Payload { mass: 0.0, inertia: false, unit_weight: SVector::zeros() };
         let e = ArmEval::new(&state, &SVector::zeros(), None, &payload);
         let push = [Vector3::x(), -Vector3::x()];
         let phi = payload_regressor(&e.jacobian_body, &e.pose, &push[0], params.fingertip_radius, &-Vector3::from(params.gravity));
