@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, task_space_torques};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
-use super::force_closure::{SqueezeDemand, reference_x, required_internal_force, squeeze_and_push, squeeze_mass};
+use super::force_closure::{SqueezeDemand, reference_x, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
 use super::grip::{GripState, HeldParcel};
 use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
@@ -174,8 +174,12 @@ impl Controller {
         if let Some(next) = s.supervisor.phase_change(scheduled) {
             s.sigma_min.countdown = 0;
             for (arm, model) in models.iter().enumerate() {
-                s.hybrid[arm].reset();
-                s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world());
+                // From carry to release the target goes on where it was: the integral that
+                // holds the parcel's weight and moment stays, or its loss kicks the wrists.
+                if next != Phase::Release {
+                    s.hybrid[arm].reset();
+                }
+                s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world(), inputs.parcel_position[2]);
             }
             if next == Phase::Carry {
                 let tips = [0, 1].map(|arm| crate::model::se3::translation(models[arm].kinematics().pose_world()));
@@ -185,6 +189,9 @@ impl Controller {
         }
         let phase = s.supervisor.phase;
         let carrying = phase == Phase::Carry;
+        // The share of the parcel the fingertips carry: whole in the carry, ramped down over the
+        // release as the floor takes it.
+        let held_share = if matches!(phase, Phase::Carry | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
         let reference = parcel_reference(plan, &timeline, phase, t);
@@ -195,7 +202,7 @@ impl Controller {
             let kin = models[arm].kinematics();
             let weight = -Vector3::from(p.gravity);
             Payload {
-                mass: if adaptive && carrying { 0.5 * m_hat } else { 0.0 },
+                mass: if adaptive { 0.5 * m_hat * held_share } else { 0.0 },
                 inertia: p.estimator.payload_inertia,
                 unit_weight: payload_regressor(kin.jacobian_body(), kin.pose_world(), &plan.push[arm], p.fingertip_radius, &weight),
             }
@@ -215,7 +222,13 @@ impl Controller {
         let last_spin_moment = s.grip.moment;
         let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips) } else { 0.0 };
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size };
-        let spin_moment = if holding { s.grip.update(&held, inputs, slip, f_eq34, h) } else { 0.0 };
+        let spin_moment = if holding {
+            s.grip.update(&held, inputs, slip, f_eq34, h)
+        } else if phase == Phase::Release && s.supervisor.failure.is_none() {
+            s.grip.moment * held_share
+        } else {
+            0.0
+        };
 
         // Squeeze and push (eqs. 3.3–3.8).
         let (x_desired, v_desired, a_desired) = reference_x(&reference);

@@ -218,14 +218,26 @@ pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
         Phase::Carry | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
         _ => d.eq34,
     };
-    let (external, ramp) = match d.phase {
-        Phase::Squeeze => (0.0, smooth_ramp(d.since / (0.5 * d.phase_duration))),
-        Phase::Carry => (external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v), 1.0),
-        Phase::Release => (0.0, 1.0 - smooth_ramp(d.since / d.phase_duration)),
-        _ => (0.0, 0.0),
+    let external = match d.phase {
+        Phase::Carry => external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v),
+        _ => 0.0,
     };
+    let ramp = squeeze_ramp(d.phase, d.since, d.phase_duration);
     let (internal, external) = (internal * ramp, external * ramp);
     Squeeze { internal, external, push: split_push_forces(internal, external) }
+}
+
+/// The share of the full squeeze at `since` s into `phase` of `duration`: ramped up over the
+/// squeeze's first half, whole through the carry, ramped down over the release. Through the
+/// release it is also the share of the parcel's weight and turning moment the fingertips still
+/// carry, so the payload model and the spin moment follow it down instead of dropping at once.
+pub fn squeeze_ramp(phase: Phase, since: f64, duration: f64) -> f64 {
+    match phase {
+        Phase::Squeeze => smooth_ramp(since / (0.5 * duration)),
+        Phase::Carry => 1.0,
+        Phase::Release => 1.0 - smooth_ramp(since / duration),
+        _ => 0.0,
+    }
 }
 
 /// The parcel reference's x and its rates, for [`SqueezeDemand`].

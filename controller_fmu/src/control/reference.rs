@@ -37,12 +37,31 @@ pub struct ArmSegment {
     /// Desired tool rotation from lift-off to release.
     #[serde(with = "serde_matrix")]
     pub carry_rotation: Matrix3<f64>,
+    /// How far the fingertips lower the parcel over the release's first half (m), see
+    /// [`set_down_depth`].
+    pub set_down: f64,
+}
+
+/// Below its believed rest height a released parcel is pressed by this much (m), so that the
+/// floor takes its weight before the squeeze lets go.
+pub const SET_DOWN_MARGIN: f64 = 0.002;
+
+/// How far to lower the parcel at the release: the carry ends where tracking left it, up to a
+/// centimetre above the floor with a heavy or off-centre parcel, and a squeeze ramped down in
+/// the air drops it and lets it turn on the fingertips. Down by the measured height `parcel_z`
+/// above the believed rest height `rest_z`, plus [`SET_DOWN_MARGIN`].
+pub fn set_down_depth(parcel_z: f64, rest_z: f64) -> f64 {
+    (parcel_z - rest_z).max(0.0) + SET_DOWN_MARGIN
 }
 
 impl ArmSegment {
-    /// Start phase `next` with the fingertip at `pose`.
-    pub fn enter(&mut self, plan: &Plan, arm: usize, next: Phase, pose: &Matrix4<f64>) {
+    /// Start phase `next` with the fingertip at `pose` and the parcel measured at height
+    /// `parcel_z`.
+    pub fn enter(&mut self, plan: &Plan, arm: usize, next: Phase, pose: &Matrix4<f64>, parcel_z: f64) {
         self.start = *pose;
+        if next == Phase::Release {
+            self.set_down = set_down_depth(parcel_z, plan.params.trajectory.place[2]);
+        }
         if next == Phase::Carry {
             let nominal = plan.nominal_grasp_position(arm);
             self.carry_offset = se3::translation(pose) - nominal;
@@ -99,13 +118,28 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                     Vector3::from(reference.velocity),
                     Vector3::from(reference.acceleration),
                 ),
+                // The carry's last target (the error that holds the parcel up stays), lowered
+                // onto the floor.
+                Phase::Release => {
+                    let (s, ds, dds) = quintic_time_scaling(since, 0.5 * duration);
+                    let down = -Vector3::z() * segment.set_down;
+                    (Vector3::from(reference.position) - push * half + segment.carry_offset + down * s, down * ds, down * dds)
+                }
                 _ => (se3::translation(&segment.start), Vector3::zeros(), Vector3::zeros()),
             };
             // The tool keeps one orientation from squeeze to release: any turn of the sphere
             // would roll it over the face and walk the contact point off the parcel's centre
             // line (a lever for gravity about the contact axis), or spin the parcel.
+            // Over the release the desired orientation moves toward where the tool is, as the
+            // squeeze lets go: the difference is the wrist's deflection under the moment the
+            // contacts put on it, and left in place it whips the wrist once they let go.
             let rotation = match phase {
                 Phase::Squeeze => plan.tool_rotation(arm, &position, pitch),
+                Phase::Release => {
+                    let r0 = segment.carry_rotation;
+                    let deflection = se3::log_so3(&(r0.transpose() * se3::rotation(pose)));
+                    r0 * se3::exp_so3(&(deflection * quintic_time_scaling(since, duration).0))
+                }
                 _ => segment.carry_rotation,
             };
             // Along the push the position is force-controlled: desire where the tip is.
