@@ -356,6 +356,9 @@ mod tests {
         let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d });
         assert!((release.internal - 0.5 * torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{release:?}");
         assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }).push, [0.0; 2]);
+        // The share held is continuous from the carry into the release and gone at its end.
+        assert_eq!((squeeze_ramp(Phase::Carry, 9.0, 2.0), squeeze_ramp(Phase::Release, 0.0, 0.4)), (1.0, 1.0));
+        assert_eq!((squeeze_ramp(Phase::Release, 0.4, 0.4), squeeze_ramp(Phase::Retreat, 0.0, 0.6)), (0.0, 0.0));
         assert!((squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 7.0) - 9.1).abs() < 1e-12);
         assert_eq!(squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 6.0), 8.0, "not below the fixed mass");
         assert_eq!(squeeze_mass(SqueezeMass::EstimatePlusMargin, 8.0, 0.3, true, 3.0), 6.0);

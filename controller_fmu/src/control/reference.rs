@@ -214,7 +214,7 @@ mod tests {
         let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
         let pose = plan.fingertip_target(0, plan.params.trajectory.pick, 0.0, plan.tool_pitch[0]);
         let mut segment = ArmSegment::default();
-        segment.enter(&plan, 0, Phase::Carry, &pose);
+        segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
         let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0 };
@@ -226,5 +226,33 @@ mod tests {
         assert_eq!(se3::rotation(&t.pose), segment.carry_rotation);
         assert_eq!((t.force, t.measured_force, t.push_direction), (70.0, 65.0, Some(Vector3::x())));
         assert!(arm_target(&plan, 0, &segment, at(Phase::PreGrasp), &reference, &contact, &pose).is_none());
+    }
+
+    /// The release starts where the carry's target ended, lowers the parcel by the gap the
+    /// sensor measured plus the margin over its first half, and turns the orientation target
+    /// from the carry's to the tool's own by its end.
+    #[test]
+    fn the_release_continues_the_carry_lowers_the_parcel_and_fades_the_deflection() {
+        let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
+        let place = plan.params.trajectory.place;
+        let nominal = plan.fingertip_target(0, place, 0.0, plan.tool_pitch[0]);
+        // The tool deflected by 0.1 rad about its own axis, the parcel 3 mm above its rest.
+        let deflected = se3::transform(&(se3::rotation(&nominal) * se3::exp_so3(&Vector3::new(0.0, 0.0, 0.1))), &se3::translation(&nominal));
+        let mut segment = ArmSegment { carry_rotation: se3::rotation(&nominal), ..ArmSegment::default() };
+        segment.enter(&plan, 0, Phase::Release, &deflected, place[2] + 0.003);
+        assert!((segment.set_down - (0.003 + SET_DOWN_MARGIN)).abs() < 1e-12, "{}", segment.set_down);
+        assert_eq!(set_down_depth(0.1, 0.2), SET_DOWN_MARGIN, "a parcel below its believed rest is not lifted");
+        let reference = ParcelReference { position: place, ..Default::default() };
+        let contact = Contact::default();
+        let duration = 0.4;
+        let at = |since| arm_target(&plan, 0, &segment, PhaseTime { phase: Phase::Release, since, duration }, &reference, &contact, &deflected).unwrap();
+        let carry_end = se3::translation(&nominal);
+        let start = at(0.0);
+        assert!((se3::translation(&start.pose) - Vector3::new(deflected[(0, 3)], carry_end.y, carry_end.z)).norm() < 1e-12);
+        assert!((se3::rotation(&start.pose) - segment.carry_rotation).norm() < 1e-12, "the carry's orientation at first");
+        let half = at(0.5 * duration);
+        assert!((se3::translation(&half.pose).z - (carry_end.z - segment.set_down)).abs() < 1e-12);
+        let end = at(duration);
+        assert!((se3::rotation(&end.pose) - se3::rotation(&deflected)).norm() < 1e-12, "the tool's own orientation at the end");
     }
 }
