@@ -224,7 +224,7 @@ impl Controller {
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size };
         let spin_moment = if holding {
             s.grip.update(&held, inputs, slip, f_eq34, h)
-        } else if phase == Phase::Release && s.supervisor.failure.is_none() {
+        } else if phase == Phase::Release {
             s.grip.moment * held_share
         } else {
             0.0

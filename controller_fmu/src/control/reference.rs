@@ -127,12 +127,12 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                 }
                 _ => (se3::translation(&segment.start), Vector3::zeros(), Vector3::zeros()),
             };
-            // The tool keeps one orientation from squeeze to release: any turn of the sphere
-            // would roll it over the face and walk the contact point off the parcel's centre
-            // line (a lever for gravity about the contact axis), or spin the parcel.
-            // Over the release the desired orientation moves toward where the tool is, as the
-            // squeeze lets go: the difference is the wrist's deflection under the moment the
-            // contacts put on it, and left in place it whips the wrist once they let go.
+            // The tool keeps one orientation from squeeze through the carry: any turn of the
+            // sphere would roll it over the face and walk the contact point off the parcel's
+            // centre line (a lever for gravity about the contact axis), or spin the parcel.
+            // Over the release that orientation fades into where the tool is: the difference is
+            // the wrist's deflection under the contacts' moment, which whips the wrist once they
+            // let go.
             let rotation = match phase {
                 Phase::Squeeze => plan.tool_rotation(arm, &position, pitch),
                 Phase::Release => {
