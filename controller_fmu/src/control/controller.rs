@@ -4,9 +4,9 @@
 //! A step is a pipeline of stages, each with its own state in [`State`]:
 //!
 //! ```text
-//! supervisor ─► reference ─► arm evaluation ─► grip ─► squeeze ─► estimator ─► checks ─► torques ─► outputs
-//! (phase)       (parcel)     (model at q, q̇)   (spin,   (eqs.      (eqs. 3.38,   (drop,     (joint,
-//!                                               slip)    3.3–3.8)   3.39/4.1)     slip)      task, hold)
+//! perception ─► supervisor ─► reference ─► arm evaluation ─► grip ─► squeeze ─► estimator ─► checks ─► torques ─► outputs
+//! (parcel       (phase)       (parcel)     (model at q, q̇)   (spin,   (eqs.      (eqs. 3.38,   (drop,     (joint,
+//!  pose)                                                      slip)    3.3–3.8)   3.39/4.1)     slip)      task, hold)
 //! ```
 
 use nalgebra::{SVector, Vector3};
@@ -24,6 +24,7 @@ use super::plan::Plan;
 use super::reference::{ArmSegment, Contact, PhaseTime, arm_target, parcel_reference};
 use super::serde_matrix;
 use super::joint_space::computed_torque;
+use super::observer::ParcelObserver;
 use super::supervisor::{Failure, Phase, SupervisorState, Timeline, carry_failure, place_failure};
 use super::timing::JointMove;
 
@@ -38,6 +39,7 @@ pub struct State {
     pub segments: [ArmSegment; 2],
     pub hybrid: [HybridState; 2],
     pub grip: GripState,
+    pub observer: ParcelObserver,
     pub estimator: EstimatorState,
     pub sigma_min: SigmaMinState,
     /// The joint-space move, timed at the first step from where it starts.
@@ -166,6 +168,13 @@ impl Controller {
         // Array literals, not `[0, 1].map(…)`: `map` builds the big per-arm values elsewhere and
         // copies them (a sixth of the step's instructions went to memcpy).
         let models = [plan.models[0].state(&q[0]), plan.models[1].state(&q[1])];
+
+        // Perception: the parcel's pose from the sensor, followed with the fingertips while held.
+        let midpoint =
+            0.5 * (crate::model::se3::translation(models[0].kinematics().pose_world()) + crate::model::se3::translation(models[1].kinematics().pose_world()));
+        let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Release);
+        let observed = s.observer.observe(&p.perception, inputs, &midpoint, held_now, h);
+        let inputs = &observed;
 
         // Supervisor: the schedule's phase; a new phase starts each arm's segment where it is.
         let t = inputs.time;

@@ -11,6 +11,7 @@
 //! | §4.1 joint-space move | [`joint_space`] |
 //! | §4.2.2 the parcel's path | [`trajectory`] |
 //! | the parcel's reference per phase, each arm's task-space target | [`reference`] |
+//! | the parcel's pose from a noisy, slow, late sensor | [`observer`] |
 //! | phases, failure detection | [`supervisor`] |
 //! | models, pre-grasp configurations, tool pitch, timeline, reach checks | [`plan`] |
 //! | the typed inputs and outputs | [`io`] |
@@ -25,6 +26,7 @@ pub mod grip;
 pub mod hybrid;
 pub mod io;
 pub mod joint_space;
+pub mod observer;
 pub mod params;
 pub mod plan;
 pub mod reference;

@@ -7,6 +7,7 @@ use super::force_closure::{Eq34Form, ForceClosureParams, SqueezeMass};
 pub use crate::model::ChainMode;
 use super::hybrid::HybridGains;
 use super::joint_space::JointGains;
+use super::observer::PerceptionParams;
 use super::supervisor::{FailureBounds, Schedule};
 use super::timing::TimingLimits;
 use super::trajectory::TrajectoryParams;
@@ -50,6 +51,8 @@ pub struct Params {
     pub schedule: Schedule,
     /// Failure bounds.
     pub failure: FailureBounds,
+    /// What the controller believes of its parcel-pose sensor (the observer's tuning).
+    pub perception: PerceptionParams,
     /// Communication (control) step h (s). The thesis runs at 240 Hz.
     pub control_step: f64,
     /// The bounds every phase's timed reference keeps to (velocity margin, acceleration, jerk,
@@ -77,6 +80,7 @@ impl Default for Params {
             estimator: EstimatorParams::default(),
             schedule: Schedule::default(),
             failure: FailureBounds::default(),
+            perception: PerceptionParams::default(),
             control_step: 1.0 / 240.0,
             limits: TimingLimits::default(),
         }
@@ -158,6 +162,8 @@ impl Params {
             ("failure.drop_distance", &[self.failure.drop_distance], Bound::Positive),
             ("failure.place_tolerance", &[self.failure.place_tolerance], Bound::Positive),
             ("control_step", &[self.control_step], Bound::Positive),
+            ("perception.filter_time_constant", &[self.perception.filter_time_constant], Bound::NonNegative),
+            ("perception.latency", &[self.perception.latency], Bound::NonNegative),
             ("limits.velocity_fraction", &[self.limits.velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_velocity_fraction", &[self.limits.fastest_velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.acceleration", &self.limits.acceleration, Bound::Positive),
@@ -172,6 +178,10 @@ impl Params {
                     return Err(ParamError::OutOfRange { parameter: name, value: v, bound: bound.describe() });
                 }
             }
+        }
+        let latency = self.perception.latency;
+        if latency > super::observer::MAX_LATENCY_STEPS as f64 * self.control_step {
+            return Err(ParamError::OutOfRange { parameter: "perception.latency", value: latency, bound: "must be at most 15 control steps" });
         }
         Ok(())
     }
