@@ -29,7 +29,7 @@ use crate::sensors::SensorNoise;
 use crate::error::InputError;
 use crate::fmu_backend::{ControllerKind, controller_backend};
 use crate::journal::Journal;
-use crate::master::{Episode, run_episode, velocity_limits};
+use crate::master::{Episode, run_episode};
 use crate::plants::{PlantKind, new_plant};
 
 /// What an episode's outcome is made of.
@@ -67,6 +67,11 @@ pub struct Outcome {
     pub error_m: [f64; 3],
     pub tilt_deg: f64,
     pub yaw_error_deg: f64,
+    /// The velocity safety stop that ended the episode: `arm1.A5`, the phase it happened in,
+    /// and when (empty, empty, NaN without one).
+    pub stop_joint: String,
+    pub stop_phase: String,
+    pub stop_time_s: f64,
 }
 
 impl Outcome {
@@ -93,13 +98,14 @@ impl Outcome {
             error_m: [f64::NAN; 3],
             tilt_deg: f64::NAN,
             yaw_error_deg: f64::NAN,
+            stop_joint: String::new(),
+            stop_phase: String::new(),
+            stop_time_s: f64::NAN,
         }
     }
 
     fn of(e: &Episode, wall_time_s: f64) -> Outcome {
         let s = &e.summary;
-        let limits = velocity_limits();
-        let ratio = s.max_joint_velocity_rad_s.iter().flat_map(|arm| arm.iter().zip(&limits).map(|(v, l)| v / l)).fold(0.0, f64::max);
         Outcome {
             success: s.success,
             failure: s.failure.clone(),
@@ -109,7 +115,7 @@ impl Outcome {
             max_slip_m: s.max_slip_m,
             max_spin_rad: s.max_parcel_spin_rad,
             peak_squeeze_n: s.max_internal_force_n,
-            max_velocity_ratio: ratio,
+            max_velocity_ratio: s.max_velocity_ratio(),
             velocity_limit_exceeded: s.velocity_limit_exceeded,
             torque_limit_exceeded: s.torque_limit_exceeded,
             cycle_time_s: s.cycle_time_s.unwrap_or(f64::NAN),
@@ -122,6 +128,9 @@ impl Outcome {
             error_m: s.placement.error_m,
             tilt_deg: s.placement.tilt_deg,
             yaw_error_deg: s.placement.yaw_error_deg,
+            stop_joint: s.velocity_stop.as_ref().map_or(String::new(), |v| format!("arm{}.{}", v.arm, v.joint)),
+            stop_phase: s.velocity_stop.as_ref().map_or(String::new(), |v| v.phase.clone()),
+            stop_time_s: s.velocity_stop.as_ref().map_or(f64::NAN, |v| v.time_s),
         }
     }
 }
@@ -156,7 +165,7 @@ pub enum Cell {
 }
 
 /// The columns of `episodes.csv` / `episodes.parquet`, in order.
-pub const COLUMNS: [(&str, Kind); 43] = [
+pub const COLUMNS: [(&str, Kind); 46] = [
     ("index", Kind::I64),
     ("mass_kg", Kind::F64),
     ("size_x_m", Kind::F64),
@@ -200,6 +209,9 @@ pub const COLUMNS: [(&str, Kind); 43] = [
     ("error_z_m", Kind::F64),
     ("tilt_deg", Kind::F64),
     ("yaw_error_deg", Kind::F64),
+    ("velocity_stop_joint", Kind::OptStr),
+    ("velocity_stop_phase", Kind::OptStr),
+    ("velocity_stop_time_s", Kind::F64),
 ];
 
 fn timing_name(t: Timing) -> &'static str {
@@ -273,6 +285,9 @@ impl Row {
             F64(o.error_m[2]),
             F64(o.tilt_deg),
             F64(o.yaw_error_deg),
+            OptStr((!o.stop_joint.is_empty()).then(|| o.stop_joint.clone())),
+            OptStr((!o.stop_phase.is_empty()).then(|| o.stop_phase.clone())),
+            F64(o.stop_time_s),
         ]
     }
 
@@ -369,6 +384,9 @@ impl Row {
             error_m: [num(38)?, num(39)?, num(40)?],
             tilt_deg: num(41)?,
             yaw_error_deg: num(42)?,
+            stop_joint: f[43].to_string(),
+            stop_phase: f[44].to_string(),
+            stop_time_s: num(45)?,
         };
         Some(Row { index: f[0].parse().ok()?, draw, outcome })
     }

@@ -265,6 +265,7 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
         }
         md.push('\n');
     }
+    md += &velocity_stops(rows);
     let _ = writeln!(
         md,
         "`success` is judged by the {} criterion. By the cell's criterion (within 10 mm in x and y, resting, tilt and yaw within 5°, \
@@ -339,6 +340,29 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
             dash(o.max_velocity_ratio, 2),
             replay_command(envelope, seed, r.index, &s.controller)
         );
+    }
+    md.push('\n');
+    md
+}
+
+/// Where the velocity safety stops happened: episodes per phase and joint (both arms' joints
+/// counted together), largest first; empty without stops.
+fn velocity_stops(rows: &[Row]) -> String {
+    let mut by: std::collections::BTreeMap<(&str, &str), u64> = std::collections::BTreeMap::new();
+    for o in rows.iter().map(|r| &r.outcome).filter(|o| !o.stop_joint.is_empty()) {
+        let joint = o.stop_joint.split_once('.').map_or(o.stop_joint.as_str(), |(_, j)| j);
+        *by.entry((o.stop_phase.as_str(), joint)).or_default() += 1;
+    }
+    if by.is_empty() {
+        return String::new();
+    }
+    let total: u64 = by.values().sum();
+    let mut cells: Vec<((&str, &str), u64)> = by.into_iter().collect();
+    cells.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let mut md =
+        format!("The {total} velocity safety stops, by the phase and the joint (either arm) that stopped them:\n\n| phase | joint | stops |\n|---|---|---|\n");
+    for ((phase, joint), k) in cells {
+        let _ = writeln!(md, "| {} | {joint} | {k} |", if phase.is_empty() { "?" } else { phase });
     }
     md.push('\n');
     md

@@ -244,7 +244,8 @@ fn cell_failures(overspeed: Option<&VelocityStop>, p: &Placement, b: &CellBounds
 
 /// A joint over its datasheet velocity, in words.
 pub fn describe_overspeed(v: &VelocityStop) -> String {
-    format!("arm {} {} at {:.4} > {:.4} rad/s, t = {:.3} s", v.arm, v.joint, v.velocity_rad_s, v.limit_rad_s, v.time_s)
+    let during = if v.phase.is_empty() { String::new() } else { format!(" ({})", v.phase) };
+    format!("arm {} {} at {:.4} > {:.4} rad/s, t = {:.3} s{during}", v.arm, v.joint, v.velocity_rad_s, v.limit_rad_s, v.time_s)
 }
 
 #[cfg(test)]
@@ -331,10 +332,10 @@ mod tests {
         let v = judge(&dropped, &p, &CellBounds::DEFAULT);
         assert_eq!((v.cell.failure(), v.thesis.failure()), (Some("dropped"), Some("dropped")));
         assert_eq!(v.cell.failed.len(), 1);
-        let stop = VelocityStop { arm: 2, joint: "A1".into(), velocity_rad_s: 1.4848, limit_rad_s: 1.4835, time_s: 5.29 };
+        let stop = VelocityStop { arm: 2, joint: "A1".into(), velocity_rad_s: 1.4848, limit_rad_s: 1.4835, time_s: 5.29, phase: "carry".into() };
         let v = judge(&Course { first_overspeed: Some(&stop), ..course() }, &p, &CellBounds::DEFAULT);
         assert_eq!(v.cell.failure(), Some("velocity_limit"));
-        assert_eq!(v.cell.detail(), Some("arm 2 A1 at 1.4848 > 1.4835 rad/s, t = 5.290 s"));
+        assert_eq!(v.cell.detail(), Some("arm 2 A1 at 1.4848 > 1.4835 rad/s, t = 5.290 s (carry)"));
         assert!(v.thesis.success, "the thesis's criterion ignores reported limits");
     }
 }

@@ -396,6 +396,8 @@ impl Envelope {
         sc.controller.force_closure.mu_torsion = d.belief_mu_t_m;
         sc.limits = d.limits;
         sc.sensors = SensorSpec::named(d.sensor_noise, d.noise_seed);
+        // A cell's controller is tuned for its camera.
+        sc.controller.perception = d.sensor_noise.perception();
         sc.criterion = self.criterion;
         sc.consistent()
     }

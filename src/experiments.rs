@@ -272,7 +272,7 @@ fn empty_result(index: usize, c: &Cell, v: &Variant) -> CellResult {
     }
 }
 
-fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
+pub(crate) fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
     let s = &e.summary;
     CellResult {
         success: s.success,
@@ -289,15 +289,13 @@ fn cell_result(index: usize, c: &Cell, v: &Variant, e: &Episode) -> CellResult {
         phase_stretch: Some(s.phase_stretch),
         trajectory_duration_s: Some(s.trajectory_duration_s),
         cycle_time_s: s.cycle_time_s,
-        max_velocity_ratio: Some(
-            s.max_joint_velocity_rad_s.iter().flat_map(|arm| arm.iter().zip(velocity_limits()).map(|(v, l)| v / l)).fold(0.0, f64::max),
-        ),
+        max_velocity_ratio: Some(s.max_velocity_ratio()),
         ..empty_result(index, c, v)
     }
 }
 
 /// A cell the controller refused at construction (out of reach).
-fn unreachable_result(index: usize, c: &Cell, v: &Variant, why: &str) -> CellResult {
+pub(crate) fn unreachable_result(index: usize, c: &Cell, v: &Variant, why: &str) -> CellResult {
     CellResult { failure: Some(format!("unreachable: {why}")), verdicts: Verdicts::both_failed("unreachable", why), ..empty_result(index, c, v) }
 }
 
@@ -502,24 +500,59 @@ pub fn grid_markdown(results: &[CellResult]) -> String {
         .filter_map(|(_, cols)| cols[0])
         .filter(|r| r.verdicts.thesis.success != r.verdicts.cell.success)
         .collect();
+    md += &stretch_markdown(rows.values().filter_map(|(_, cols)| cols[0]));
     if !split.is_empty() {
         md += &format!("\nCells that pass one criterion and fail the other ({}):\n\n", variants[0].name());
         for r in split {
-            let c = &r.cell;
             let (passes, fails, v) =
                 if r.verdicts.thesis.success { ("thesis's", "cell's", &r.verdicts.cell) } else { ("cell's", "thesis's", &r.verdicts.thesis) };
             let why: Vec<String> = v.failed.iter().map(|f| format!("{} ({})", f.check, f.detail)).collect();
             md += &format!(
-                "- {} kg, {} m, CoM ({}, {}, {}), x = {} m, {} s: passes the {passes} criterion ({:.1} mm from the place), fails the {fails}: {}.\n",
-                c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, c.duration, 1e3 * r.final_position_error_m, why.join("; ")
+                "- {}: passes the {passes} criterion ({:.1} mm from the place), fails the {fails}: {}.\n",
+                describe_cell(&r.cell),
+                1e3 * r.final_position_error_m,
+                why.join("; ")
             );
         }
     }
     md
 }
 
+/// The cells whose phases the limit-aware timing stretched beyond the durations asked for, and
+/// by how much; a sentence saying so when none was.
+fn stretch_markdown<'a>(results: impl Iterator<Item = &'a CellResult>) -> String {
+    let mut lines = Vec::new();
+    for r in results {
+        let Some(stretch) = r.phase_stretch else {
+            continue;
+        };
+        let stretched: Vec<String> =
+            Phase::ALL[..6].iter().zip(stretch).filter(|&(_, s)| s > 1.0 + 1e-9).map(|(p, s)| format!("{} ×{s:.3}", p.name())).collect();
+        if stretched.is_empty() {
+            continue;
+        }
+        let c = &r.cell;
+        let carry = r.trajectory_duration_s.map_or(String::new(), |t| format!("; carry {} s → {t:.3} s", c.duration));
+        lines.push(format!("- {}: {}{carry}\n", describe_cell(c), stretched.join(", ")));
+    }
+    let n = lines.len();
+    if n == 0 {
+        return "\nNo cell's phases were stretched: every duration asked for is inside the limits.\n".into();
+    }
+    format!(
+        "\nPhases the limit-aware timing (`timing = fixed`) stretched beyond the durations asked for, to stay inside 95 % of the \
+         datasheet velocities ({n} cells; the others run as asked):\n\n{}",
+        lines.concat()
+    )
+}
+
+/// A cell in words: mass, size, CoM, start x, duration.
+pub fn describe_cell(c: &Cell) -> String {
+    format!("{} kg, {} m, CoM ({}, {}, {}) m, x = {} m, {} s", c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, c.duration)
+}
+
 /// One cell's verdict under `c`, short: `✓ 0.3 mm` or `✗` and the failed checks.
-fn verdict_mark(r: &CellResult, c: Criterion) -> String {
+pub(crate) fn verdict_mark(r: &CellResult, c: Criterion) -> String {
     let v = r.verdicts.get(c);
     if v.success {
         return format!("✓ {:.1} mm", 1e3 * r.final_position_error_m);
@@ -563,6 +596,10 @@ pub struct JointLimitResult {
     pub limit: [f64; 7],
     /// The thesis's numbers, A1…A7 (NaN for A3).
     pub thesis: [f64; 7],
+    /// The carry's duration the limit-aware timing used (s).
+    pub trajectory_duration_s: f64,
+    /// The safety stop, if a joint went past its limit (the episode runs with limits enforced).
+    pub velocity_stop: Option<VelocityStop>,
 }
 
 const N: f64 = f64::NAN;
@@ -608,26 +645,44 @@ pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
         .map(|&(quantity, duration, mass, thesis)| {
             let c = cell(mass, 0.2, C0, 0.0, duration, true);
             let v = Variant { eq34: Eq34Form::Physics, adaptive: true };
-            let e = match run_scenario(&cell_scenario(&c, &v)) {
+            // Compared with the thesis's speeds, so run as the cell would: a joint past its limit stops the episode.
+            let sc = Scenario { limits: LimitMode::Enforce, ..cell_scenario(&c, &v) };
+            let e = match run_scenario(&sc) {
                 Ok(e) => e,
                 Err(why) => bail!("joint limits, {duration} s: {why}"),
             };
             let (max, at) = joint_maxima(&e, quantity);
             let limit = if quantity == "torque" { torque_limits() } else { velocity_limits() };
-            Ok(JointLimitResult { duration_s: duration, mass_kg: mass, quantity: quantity.into(), max, at_time_s: at, limit, thesis })
+            Ok(JointLimitResult {
+                duration_s: duration,
+                mass_kg: mass,
+                quantity: quantity.into(),
+                max,
+                at_time_s: at,
+                limit,
+                thesis,
+                trajectory_duration_s: e.summary.trajectory_duration_s,
+                velocity_stop: e.summary.velocity_stop.clone(),
+            })
         })
         .collect();
     let results: Vec<JointLimitResult> = results.into_iter().collect::<Result<_>>()?;
     fs::write(dir.join("results.json"), serde_json::to_string_pretty(&results)? + "\n")?;
     let mut md = String::new();
     for r in &results {
-        md += &format!("\n**max joint {} — {} kg, {} s trajectory**\n\n| | A1 | A2 | A3 | A4 | A5 | A6 | A7 |\n|---|---|---|---|---|---|---|---|\n", r.quantity, r.mass_kg, r.duration_s);
+        let stop = r.velocity_stop.as_ref().map_or("no joint past its limit".to_string(), |s| {
+            format!("stopped: arm {} {} at {:.3} > {:.3} rad/s, t = {:.2} s", s.arm, s.joint, s.velocity_rad_s, s.limit_rad_s, s.time_s)
+        });
+        md += &format!(
+            "\n**max joint {} — {} kg, {} s trajectory** (here: limits enforced, carry timed to {:.3} s; {stop})\n\n| | A1 | A2 | A3 | A4 | A5 | A6 | A7 |\n|---|---|---|---|---|---|---|---|\n",
+            r.quantity, r.mass_kg, r.duration_s, r.trajectory_duration_s
+        );
         let row = |name: &str, v: &[f64; 7]| {
             let cells: Vec<String> = v.iter().map(|x| if x.is_nan() { "–".into() } else { format!("{x:.2}") }).collect();
             format!("| {name} | {} |\n", cells.join(" | "))
         };
         md += &row("thesis", &r.thesis);
-        md += &row("here", &r.max);
+        md += &row("here, limits enforced", &r.max);
         md += &row("limit", &r.limit);
         md += &row("t at max (s)", &r.at_time_s);
     }
@@ -650,7 +705,7 @@ pub fn run_joint_limits(out: &Path) -> Result<Vec<JointLimitResult>> {
                 x_label: "joint (A1…A7)",
                 y_label: if r.quantity == "torque" { "torque (N·m)" } else { "velocity (rad/s)" },
                 series: vec![
-                    Series { label: "here", points: joints(&r.max), color: PALETTE[0], dashed: false },
+                    Series { label: "here, limits enforced", points: joints(&r.max), color: PALETTE[0], dashed: false },
                     Series { label: "thesis", points: joints(&r.thesis), color: PALETTE[1], dashed: false },
                     Series { label: "datasheet limit", points: joints(&r.limit), color: RGBColor(0, 0, 0), dashed: true },
                 ],

@@ -13,6 +13,7 @@ pub mod plants;
 pub mod record;
 pub mod plot;
 pub mod experiments;
+pub mod beliefs;
 pub mod cross_sim;
 pub mod figures;
 pub mod report;

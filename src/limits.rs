@@ -9,11 +9,11 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "snake_case")]
 pub enum LimitMode {
     /// Stop the episode at the first sample above the limit (failure `velocity_limit`), as the
-    /// cabinet's safety stop does.
-    Enforce,
-    /// Only report the maxima against the limits (the thesis's runs, which break them). The
-    /// default until the controller's timing keeps every phase inside the limits.
+    /// cabinet's safety stop does. The default: the controller's timing keeps every phase inside.
     #[default]
+    Enforce,
+    /// Only report the maxima against the limits (the thesis's runs, which break them; the
+    /// chapter-4 experiments compare with those by default).
     Report,
 }
 
@@ -30,6 +30,9 @@ pub struct VelocityStop {
     pub limit_rad_s: f64,
     /// Simulated time of the sample (s).
     pub time_s: f64,
+    /// The controller's phase at that sample (`pre_grasp` … `retreat`; empty if not known).
+    #[serde(default)]
+    pub phase: String,
 }
 
 /// The first joint (arm-major, A1 first) whose |q̇| exceeds its limit at this sample, if any.
@@ -40,6 +43,7 @@ pub fn first_velocity_violation(qd: &[[f64; 7]; 2], limits: &[f64; 7], time: f64
         velocity_rad_s: qd[a][j].abs(),
         limit_rad_s: limits[j],
         time_s: time,
+        phase: String::new(),
     })
 }
 
@@ -77,7 +81,7 @@ mod tests {
         qd[1][3] = -1.45; // A4 of arm 2, the thesis's 2 s trajectory
         qd[1][5] = 3.0;
         let stop = first_velocity_violation(&qd, &LIMITS, 4.25).expect("A4 is over 1.309");
-        assert_eq!(stop, VelocityStop { arm: 2, joint: "A4".into(), velocity_rad_s: 1.45, limit_rad_s: 1.3090, time_s: 4.25 });
+        assert_eq!(stop, VelocityStop { arm: 2, joint: "A4".into(), velocity_rad_s: 1.45, limit_rad_s: 1.3090, time_s: 4.25, phase: String::new() });
         qd[0][0] = 1.50;
         assert_eq!(first_velocity_violation(&qd, &LIMITS, 0.0).map(|s| (s.arm, s.joint)), Some((1, "A1".into())));
     }

@@ -124,6 +124,9 @@ enum ExperimentName {
     Table46,
     /// Tables 4.7–4.10: joint velocity and torque maxima against the datasheet.
     JointLimits,
+    /// Table 4.3 with limits enforced at world μ 0.6/0.8/1.0 against a belief of 0.8; the default
+    /// parcel timed fixed and fastest, and through the nominal sensors.
+    LimitsAndBeliefs,
     /// All the tables above.
     Tables,
     /// Fig. 4.2: tracking, 5 kg, non-adaptive.
@@ -168,6 +171,7 @@ impl ExperimentName {
             ExperimentName::Table45 => "table-4.5",
             ExperimentName::Table46 => "table-4.6",
             ExperimentName::JointLimits => "joint-limits",
+            ExperimentName::LimitsAndBeliefs => "limits-and-beliefs",
             ExperimentName::Fig42 => "fig-4.2",
             ExperimentName::Fig43 => "fig-4.3",
             ExperimentName::Fig4445 => "fig-4.4-4.5",
@@ -300,7 +304,7 @@ struct RunArgs {
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     controller_size: Option<Vec<f64>>,
     /// Datasheet velocity limits: `enforce` (a safety stop ends the episode, failure
-    /// `velocity_limit`) or `report` (only the maxima; the scenario's `limits`, default report).
+    /// `velocity_limit`) or `report` (only the maxima); default the scenario's `limits`, enforce.
     #[arg(long, value_enum)]
     limits: Option<LimitMode>,
     /// What success means: `cell` (within 10 mm in x and y, resting, tilt and yaw within 5°,
@@ -313,9 +317,15 @@ struct RunArgs {
     #[arg(long, value_enum)]
     timing: Option<TimingArg>,
     /// Sensors between the plant and the controller: `off` (the truth) or `nominal` (2 mm, 1°,
-    /// 30 Hz, 2 steps of latency, 1 N); default the scenario's `[sensors]`, off.
+    /// 30 Hz, 2 steps of latency, 1 N); default the scenario's `[sensors]`, off. Also tunes the
+    /// controller's pose observer for that sensor, unless `--perception` says otherwise.
     #[arg(long, value_enum)]
     sensor_noise: Option<SensorNoise>,
+    /// The sensor the controller's pose observer is tuned for (`[controller.perception]`):
+    /// `off` (ideal: the input as it is) or `nominal` (a 0.06 s low-pass, 2 steps of latency
+    /// compensated while held); default the one `--sensor-noise` names.
+    #[arg(long, value_enum)]
+    perception: Option<SensorNoise>,
     /// Seed of the sensor noise (`sensors.seed`).
     #[arg(long, allow_hyphen_values = true)]
     seed: Option<u64>,
@@ -509,6 +519,10 @@ fn scenario_from(args: &RunArgs) -> Result<Scenario> {
     }
     if let Some(noise) = args.sensor_noise {
         sc.sensors = SensorSpec::named(noise, sc.sensors.seed);
+        sc.controller.perception = noise.perception();
+    }
+    if let Some(tuned) = args.perception {
+        sc.controller.perception = tuned.perception();
     }
     if let Some(seed) = args.seed {
         sc.sensors.seed = seed;
@@ -634,7 +648,7 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     }
     let names: Vec<&str> = match args.name {
         ExperimentName::All => EXPERIMENTS.to_vec(),
-        ExperimentName::Tables => EXPERIMENTS.iter().copied().filter(|n| n.starts_with("table-4.") && !["table-4.1", "table-4.2"].contains(n)).chain(["joint-limits"]).collect(),
+        ExperimentName::Tables => EXPERIMENTS.iter().copied().filter(|n| n.starts_with("table-4.") && !["table-4.1", "table-4.2"].contains(n)).chain(["joint-limits", "limits-and-beliefs"]).collect(),
         ExperimentName::Figures => parcel_lift::figures::FIGURES.to_vec(),
         other => vec![other.name()],
     };

@@ -219,6 +219,14 @@ pub struct Summary {
     pub picks_per_hour: Option<f64>,
 }
 
+impl Summary {
+    /// The largest |q̇|/limit over both arms' joints and the episode (1: at the datasheet limit).
+    pub fn max_velocity_ratio(&self) -> f64 {
+        let limits = velocity_limits();
+        self.max_joint_velocity_rad_s.iter().flat_map(|arm| arm.iter().zip(&limits).map(|(v, l)| v / l)).fold(0.0, f64::max)
+    }
+}
+
 /// The world's values that the controller has beliefs about.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct World {
@@ -239,6 +247,9 @@ pub struct Belief {
     pub parcel_size_m: [f64; 3],
     /// The mass the squeeze (eq. 3.4) assumes until the estimate is trusted (kg).
     pub squeeze_mass_kg: f64,
+    /// The parcel-pose sensor the observer is tuned for.
+    #[serde(default)]
+    pub perception: controller_fmu::control::observer::PerceptionParams,
 }
 
 /// Why an episode failed, as the master sees it: the controller's own verdict, the cabinet's
@@ -288,7 +299,7 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
         let inputs = sensor_model.inputs(&sensors);
         backend.step(&inputs, h, &mut outputs).context("controller step")?;
         if scenario.limits == LimitMode::Enforce {
-            stop = first_velocity_violation(&sensors.qd, &limits, sensors.time);
+            stop = first_velocity_violation(&sensors.qd, &limits, sensors.time).map(|s| VelocityStop { phase: outputs.phase.name().into(), ..s });
         }
         samples.push(Sample { inputs, outputs, sensors });
         if stop.is_some() || outputs.failure.is_some() {
@@ -425,6 +436,7 @@ fn summarize(samples: &[Sample], scenario: &Scenario, planned: Option<&PlannedTi
             mu_torsion_m: c.force_closure.mu_torsion,
             parcel_size_m: c.parcel_size,
             squeeze_mass_kg: c.squeeze_mass_kg,
+            perception: c.perception,
         },
         sensors: scenario.sensors,
         timing: c.trajectory.timing,

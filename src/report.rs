@@ -12,13 +12,14 @@ use crate::figures::{FIGURES, FigureNumbers, run_figure};
 use crate::master::Scenario;
 
 /// Every experiment, in report order; the last, `ablations`, also writes the analysis.
-pub const EXPERIMENTS: [&str; 15] = [
+pub const EXPERIMENTS: [&str; 16] = [
     "table-4.3",
     "table-4.3-extended",
     "table-4.4",
     "table-4.5",
     "table-4.6",
     "joint-limits",
+    "limits-and-beliefs",
     "fig-4.2",
     "fig-4.3",
     "fig-4.4-4.5",
@@ -70,6 +71,7 @@ pub fn run_experiments(names: &[&str], out: &Path, jobs: usize, resume: bool) ->
                 ex::run_joint_limits(out)?;
                 fs::read_to_string(out.join("joint-limits/table.md"))?
             }
+            "limits-and-beliefs" => pool.install(|| crate::beliefs::run_limits_and_beliefs(out))?.0,
             "ablations" => {
                 findings.ablations = pool.install(|| ex::run_ablations(out))?;
                 fs::read_to_string(out.join("ablations/table.md"))?
@@ -122,10 +124,10 @@ fn pictured_cells(f: &Findings, out: &Path) -> Section {
         let rendered = fs::create_dir_all(&dir).map_err(anyhow::Error::from).and_then(|()| crate::video::record_episode(&ex::cell_scenario(&r.cell, &physics), &options));
         match rendered {
             Ok(_) => {
-                body += &format!("{}. {table}: {} — {}\n", k + 1, describe(&r.cell), outcome(r));
+                body += &format!("{}. {table}: {} — {}\n", k + 1, ex::describe_cell(&r.cell), outcome(r));
                 images.push(path);
             }
-            Err(e) => body += &format!("{}. {table}: {} — not rendered: {e:#}\n", k + 1, describe(&r.cell)),
+            Err(e) => body += &format!("{}. {table}: {} — not rendered: {e:#}\n", k + 1, ex::describe_cell(&r.cell)),
         }
     }
     Section { name: name.into(), body, images }
@@ -143,10 +145,6 @@ struct Findings {
 fn count(results: &[ex::CellResult], v: &Variant, c: Criterion) -> (usize, usize) {
     let mine: Vec<&ex::CellResult> = results.iter().filter(|r| r.variant == *v).collect();
     (mine.iter().filter(|r| r.verdicts.get(c).success).count(), mine.len())
-}
-
-fn describe(c: &ex::Cell) -> String {
-    format!("{} kg, {} m, CoM ({}, {}, {}) m, x = {} m, {} s", c.mass, c.size, c.com[0], c.com[1], c.com[2], c.start_x, c.duration)
 }
 
 /// A cell's result under the thesis's criterion, and the cell's criterion's failed checks beside it.
@@ -187,13 +185,13 @@ fn analysis_markdown(f: &Findings) -> String {
     md += "\n**Cells the thesis failed, with the default controller here:**\n\n";
     for (name, results) in &f.grids {
         for r in results.iter().filter(|r| r.variant == physics && !r.cell.thesis_success) {
-            md += &format!("- {name}: {} — {}\n", describe(&r.cell), outcome(r));
+            md += &format!("- {name}: {} — {}\n", ex::describe_cell(&r.cell), outcome(r));
         }
     }
     let failing: Vec<String> = f
         .grids
         .iter()
-        .flat_map(|(name, results)| results.iter().filter(|r| r.variant == physics && !r.verdicts.thesis.success).map(move |r| format!("- {name}: {} — {}\n", describe(&r.cell), outcome(r))))
+        .flat_map(|(name, results)| results.iter().filter(|r| r.variant == physics && !r.verdicts.thesis.success).map(move |r| format!("- {name}: {} — {}\n", ex::describe_cell(&r.cell), outcome(r))))
         .collect();
     if failing.is_empty() {
         md += "\nEvery cell of tables 4.3–4.6 succeeds with the default controller by the thesis's criterion.\n";
@@ -251,7 +249,7 @@ fn analysis_markdown(f: &Findings) -> String {
             1e3 * fc.force_closure.slip_onset,
             fc.force_closure.slip_speed,
             fc.force_closure.slip_time,
-            describe(&d.cell),
+            ex::describe_cell(&d.cell),
             outcome(&off.result),
             outcome(&d.result),
         );

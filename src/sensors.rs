@@ -6,6 +6,7 @@
 use std::collections::VecDeque;
 
 use controller_fmu::control::Inputs;
+use controller_fmu::control::observer::PerceptionParams;
 use plant_api::Sensors;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,6 +41,17 @@ pub enum SensorNoise {
     Off,
     /// A cell's: 2 mm, 1°, 30 Hz vision with 2 control steps of latency, 1 N force noise.
     Nominal,
+}
+
+impl SensorNoise {
+    /// The controller's observer tuned for this sensor set: ideal for `off`, the nominal
+    /// camera's time constant and latency for `nominal`.
+    pub fn perception(self) -> PerceptionParams {
+        match self {
+            SensorNoise::Off => PerceptionParams::default(),
+            SensorNoise::Nominal => PerceptionParams::NOMINAL,
+        }
+    }
 }
 
 impl SensorSpec {

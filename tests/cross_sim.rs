@@ -59,8 +59,9 @@ fn without_spin_friction_the_centred_parcel_turns_about_the_squeeze_axis() {
     // rapier's bare point contacts (no torsional friction): the default 5 kg case's parcel turns
     // about the line through the two contacts during the carry (measured: 48° at the tool pitch
     // issue 13's timing chooses for the 2 s carry, 114° at the configured one); with the
-    // emulated spin friction it stays within a few degrees.
-    let sc = Scenario::default();
+    // emulated spin friction it stays within a few degrees. The limits only reported: the
+    // turning parcel drags the wrists past them, and the turn is what is measured.
+    let sc = Scenario { limits: parcel_lift::limits::LimitMode::Report, ..Scenario::default() };
     let run = |p| cross_sim::plant_result(p, &parcel_lift::experiments::run_scenario_on(p, &sc).unwrap());
     let (point, spin) = (run(PlantKind::RapierPoint), run(PlantKind::Rapier));
     eprintln!("{point:?}\n{spin:?}");

@@ -3,7 +3,7 @@
 //! only a report under `report`; a belief that differs from the truth is kept and reported.
 
 use anyhow::Result;
-use controller_fmu::control::{Controller, Inputs, Outputs};
+use controller_fmu::control::{Controller, Inputs, Outputs, Params};
 use mujoco_plant::MujocoPlant;
 use parcel_lift::limits::LimitMode;
 use parcel_lift::master::{ControllerBackend, Episode, NativeBackend, Scenario, run_episode, velocity_limits};
@@ -53,6 +53,9 @@ fn a_joint_past_its_velocity_limit_stops_the_episode_under_enforce_only() {
     let stop = s.velocity_stop.as_ref().expect("the stop is described");
     assert_eq!((stop.arm, stop.joint.as_str(), stop.limit_rad_s), (1, "A1", limit));
     assert!(stop.velocity_rad_s > limit && stop.time_s > 0.5 && stop.time_s < 0.55, "{stop:?}");
+    // In the joint-space move to the pre-grasp, and said so in the failure's detail.
+    assert_eq!(stop.phase, "pre_grasp");
+    assert!(s.failure_detail.as_deref().is_some_and(|d| d.ends_with("(pre_grasp)")), "{:?}", s.failure_detail);
     // It stopped at once: the last sample is the one over the limit, the one before is not.
     let last = enforce.samples.last().unwrap();
     assert_eq!(last.sensors.time, stop.time_s);
@@ -100,7 +103,7 @@ fn the_summary_lists_world_and_belief_and_the_sensors_change_what_the_controller
 fn a_cell_stopped_at_a_velocity_limit_says_which_joint_in_its_table() {
     use parcel_lift::experiments::{CellResult, TABLE_4_3, Variant, grid_markdown};
     use parcel_lift::limits::VelocityStop;
-    let stop = VelocityStop { arm: 2, joint: "A1".into(), velocity_rad_s: 1.4848, limit_rad_s: 1.4835, time_s: 5.2875 };
+    let stop = VelocityStop { arm: 2, joint: "A1".into(), velocity_rad_s: 1.4848, limit_rad_s: 1.4835, time_s: 5.2875, phase: "carry".into() };
     let result = CellResult {
         index: 2,
         variant: Variant::GRID[0],
@@ -126,4 +129,24 @@ fn a_cell_stopped_at_a_velocity_limit_says_which_joint_in_its_table() {
     // Without a stop, the cell's JSON has no velocity_stop key (the report mode's files are unchanged).
     let plain = CellResult { velocity_stop: None, failure: Some("slipped".into()), ..result };
     assert!(!serde_json::to_string(&plain).unwrap().contains("velocity_stop"));
+}
+
+/// The default parcel through the nominal sensors (issue 13's target): the pose arrives at
+/// 30 Hz, 2 steps late, with 2 mm and 1° of noise. With the observer tuned for that sensor the
+/// parcel is placed; with the input taken as it is (the observer ideal), the spin and slip
+/// loops difference the held, late samples and a wrist runs past its velocity limit.
+#[test]
+fn the_default_parcel_is_placed_through_the_nominal_sensors_with_the_observer_tuned() {
+    let noisy = Scenario { sensors: SensorSpec::named(SensorNoise::Nominal, 1), ..Scenario::default() };
+    assert_eq!(noisy.limits, LimitMode::Enforce);
+    let tuned = Scenario { controller: Params { perception: SensorNoise::Nominal.perception(), ..noisy.controller }, ..noisy.clone() };
+    let s = run(&tuned, false).summary;
+    assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
+    // Measured 1.9 mm from the place, carry MSE 5.8e-6 m² (4.2e-6 without the noise).
+    assert!(s.final_position_error_m < 0.004, "{}", s.final_position_error_m);
+    assert!(s.position_mse_m2 < 1e-5, "{}", s.position_mse_m2);
+    assert_eq!(s.belief.perception, SensorNoise::Nominal.perception());
+
+    let untuned = run(&noisy, false).summary;
+    assert_eq!(untuned.failure.as_deref(), Some("velocity_limit"), "{:?}", untuned.failure_detail);
 }

@@ -241,6 +241,8 @@ fn a_failed_episode_s_key_frames_end_with_the_failure_in_time_order() {
     let mut sc = Scenario::default();
     // 24 kg: far past the first failing mass (19 kg since issue 13's timing; 16 kg dropped before).
     sc.scene.parcel_mass = 24.0;
+    // Limits reported: enforced, a wrist's safety stop would end it before the slip.
+    sc.limits = parcel_lift::limits::LimitMode::Report;
     let sc = sc.consistent();
     let mut plant = MujocoPlant::new(&sc.scene).unwrap();
     let ep = run_episode(&mut plant, &mut NativeBackend(Controller::new(sc.controller).unwrap()), &sc).unwrap();
