@@ -519,31 +519,38 @@ pub fn grid_markdown(results: &[CellResult]) -> String {
 }
 
 /// The cells whose phases the limit-aware timing stretched beyond the durations asked for, and
-/// by how much; a sentence saying so when none was.
+/// by how much, grouped by the stretch; a sentence saying so when none was.
 fn stretch_markdown<'a>(results: impl Iterator<Item = &'a CellResult>) -> String {
-    let mut lines = Vec::new();
+    let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in results {
-        let Some(stretch) = r.phase_stretch else {
-            continue;
-        };
-        let stretched: Vec<String> =
-            Phase::ALL[..6].iter().zip(stretch).filter(|&(_, s)| s > 1.0 + 1e-9).map(|(p, s)| format!("{} ×{s:.3}", p.name())).collect();
-        if stretched.is_empty() {
-            continue;
-        }
+        let Some(stretch) = r.phase_stretch else { continue };
         let c = &r.cell;
-        let carry = r.trajectory_duration_s.map_or(String::new(), |t| format!("; carry {} s → {t:.3} s", c.duration));
-        lines.push(format!("- {}: {}{carry}\n", describe_cell(c), stretched.join(", ")));
+        let stretched: Vec<String> = Phase::ALL[..6]
+            .iter()
+            .zip(stretch)
+            .filter(|&(_, s)| s > 1.0 + 1e-9)
+            .map(|(p, s)| match (p, r.trajectory_duration_s) {
+                (Phase::Carry, Some(t)) => format!("carry ×{s:.3} ({} s → {t:.3} s)", c.duration),
+                _ => format!("{} ×{s:.3}", p.name()),
+            })
+            .collect();
+        if !stretched.is_empty() {
+            let com = if c.com == C0 { String::new() } else { format!(" CoM ({}, {}, {})", c.com[0], c.com[1], c.com[2]) };
+            let x = if c.start_x == 0.0 { String::new() } else { format!(" x = {}", c.start_x) };
+            groups.entry(stretched.join(", ")).or_default().push(format!("{} kg {} m{com}{x}", c.mass, c.size));
+        }
     }
-    let n = lines.len();
-    if n == 0 {
+    if groups.is_empty() {
         return "\nNo cell's phases were stretched: every duration asked for is inside the limits.\n".into();
     }
-    format!(
+    let mut md = String::from(
         "\nPhases the limit-aware timing (`timing = fixed`) stretched beyond the durations asked for, to stay inside 95 % of the \
-         datasheet velocities ({n} cells; the others run as asked):\n\n{}",
-        lines.concat()
-    )
+         datasheet velocities (the other cells run as asked):\n\n| stretched | cells |\n|---|---|\n",
+    );
+    for (stretch, cells) in groups {
+        md += &format!("| {stretch} | {} |\n", cells.join("; "));
+    }
+    md
 }
 
 /// A cell in words: mass, size, CoM, start x, duration.
