@@ -40,3 +40,17 @@ fn a_lighter_parcel_with_a_far_off_centre_of_mass_is_released_inside_the_limits(
     assert!(s.velocity_stop.is_none(), "stopped: {:?}", s.velocity_stop);
     assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
 }
+
+/// The squeeze within the arms' torques. A parcel with its CoM off the grasp axis in y asks the
+/// spin loop for a large torsional squeeze (eq. 3.4's torsional analogue); before the cap the
+/// push it commanded needed more than A6's 40 N·m datasheet torque, A6 saturated and its wrist
+/// whipped (1.10× its velocity limit here; 14 of 400 episodes stopped on A6 in the carry). Now
+/// the squeeze is capped at what each arm can push inside 80 % of its joint torques.
+#[test]
+fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_limits() {
+    // 5.63 kg, 0.28 × 0.28 × 0.36 m, CoM 0.053 m off in −y, start x 0.15 m, 3.2 s carry.
+    let s = thesis_episode(4, 5.634, [0.0, -0.053, 0.0]);
+    assert!(s.velocity_stop.is_none(), "stopped: {:?}", s.velocity_stop);
+    assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "saturated: {:?}", s.torque_saturated_s);
+    assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
+}

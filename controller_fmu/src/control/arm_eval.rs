@@ -62,6 +62,19 @@ impl ArmEval {
     }
 
     /// Fingertip centre, world frame.
+    /// The largest push (N) the fingertip can exert along `push` (world) with each joint's torque
+    /// within `torque_bound` (N·m) less what the model's bias (gravity, payload, Coriolis) takes:
+    /// a push f through the fingertip centre needs `f J_bᵀ [0; Rᵀ push]` of the joints. Beyond
+    /// it a joint saturates and the wrist, whose torque is then short of the contact's, whips.
+    pub fn push_capacity(&self, push: &Vector3<f64>, torque_bound: &[f64; 7]) -> f64 {
+        let r = self.pose.fixed_view::<3, 3>(0, 0);
+        let per_newton = self.jacobian_body.transpose() * crate::model::se3::stack(&Vector3::zeros(), &(r.transpose() * push));
+        (0..7)
+            .filter(|&j| per_newton[j].abs() > 1e-9)
+            .map(|j| (torque_bound[j] - self.bias[j].abs()).max(0.0) / per_newton[j].abs())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     pub fn fingertip_position(&self) -> Vector3<f64> {
         se3::translation(&self.pose)
     }

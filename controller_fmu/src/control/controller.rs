@@ -256,6 +256,7 @@ impl Controller {
                 x: inputs.parcel_position[0],
                 v: parcel_vx,
                 a_desired,
+                push_capacity: [0, 1].map(|arm| evals[arm].push_capacity(&plan.push[arm], &plan.bounds.torque)),
             },
         );
 

@@ -197,6 +197,8 @@ pub struct SqueezeDemand {
     pub v: f64,
     /// Desired parcel acceleration along x (m/s²).
     pub a_desired: f64,
+    /// The most each arm can push inside its torque bound (N), [`ArmEval::push_capacity`](super::arm_eval::ArmEval::push_capacity).
+    pub push_capacity: [f64; 2],
 }
 
 /// The mass eq. 3.4 sizes the squeeze for: the fixed squeeze mass, or with
@@ -224,6 +226,9 @@ pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     };
     let ramp = squeeze_ramp(d.phase, d.since, d.phase_duration);
     let (internal, external) = (internal * ramp, external * ramp);
+    // No more squeeze than both arms can push with the x force on top: past it a joint saturates.
+    let half = (d.push_capacity[0] - external.max(0.0)).min(d.push_capacity[1] - (-external).max(0.0));
+    let internal = internal.min(2.0 * half.max(0.0));
     Squeeze { internal, external, push: split_push_forces(internal, external) }
 }
 
@@ -346,6 +351,7 @@ mod tests {
             x: 0.0,
             v: 0.0,
             a_desired: 0.0,
+            push_capacity: [f64::INFINITY; 2],
         };
         let s = squeeze_and_push(&p, &d);
         assert!((s.internal - 75.0).abs() < 1e-12 && s.external == 0.0, "{s:?}");
@@ -356,6 +362,9 @@ mod tests {
         let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d });
         assert!((release.internal - 0.5 * torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{release:?}");
         assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }).push, [0.0; 2]);
+        // An arm that can push 100 N with the x force's 25 N on it leaves 75 N each: 150 N of squeeze.
+        let capped = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, push_capacity: [100.0, 400.0], ..d });
+        assert!((capped.internal - 150.0).abs() < 1e-12 && (capped.push[0] - 100.0).abs() < 1e-12, "{capped:?}");
         // The share held is continuous from the carry into the release and gone at its end.
         assert_eq!((squeeze_ramp(Phase::Carry, 9.0, 2.0), squeeze_ramp(Phase::Release, 0.0, 0.4)), (1.0, 1.0));
         assert_eq!((squeeze_ramp(Phase::Release, 0.4, 0.4), squeeze_ramp(Phase::Retreat, 0.0, 0.6)), (0.0, 0.0));
