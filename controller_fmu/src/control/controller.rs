@@ -163,9 +163,11 @@ impl Controller {
                 last.qd = *qd;
             }
         }
-        // Array literals, not `[0, 1].map(…)`: `map` builds the big per-arm values elsewhere and
-        // copies them (a sixth of the step's instructions went to memcpy).
-        let models = [plan.models[0].state(&q[0]), plan.models[1].state(&q[1])];
+        // The big per-arm values are built in their own bindings and used by reference: an
+        // array literal `[state(…), state(…)]` (or `[0, 1].map(…)`) builds them elsewhere and
+        // copies them in (2.6 kB each; that memcpy was an eighth of the step's time).
+        let (model0, model1) = (plan.models[0].state(&q[0]), plan.models[1].state(&q[1]));
+        let models = [&model0, &model1];
 
         // Supervisor: the schedule's phase; a new phase starts each arm's segment where it is.
         let t = inputs.time;
@@ -208,11 +210,12 @@ impl Controller {
             }
         };
         let eval = |arm: usize| {
-            let coriolis = p.coriolis.then(|| plan.models[arm].coriolis_forces(&models[arm], &qd[arm]));
-            ArmEval::new(&models[arm], &qd[arm], coriolis, &payload(arm))
+            let coriolis = p.coriolis.then(|| plan.models[arm].coriolis_forces(models[arm], &qd[arm]));
+            ArmEval::new(models[arm], &qd[arm], coriolis, &payload(arm))
         };
-        let evals = [eval(0), eval(1)];
-        let tips = evals.each_ref().map(ArmEval::fingertip_position);
+        let (eval0, eval1) = (eval(0), eval(1));
+        let evals = [&eval0, &eval1];
+        let tips = evals.map(ArmEval::fingertip_position);
         // The squeezed parcel moves with the fingertips along x.
         let parcel_vx = 0.5 * evals.iter().map(|e| e.fingertip_velocity().x).sum::<f64>();
 
@@ -255,7 +258,7 @@ impl Controller {
         if holding {
             let (carry_progress, _, _) = plan.carry_scaling(t - timeline.start(Phase::Carry));
             let ctx = EstimatorContext { params: p, push: &plan.push, carry_progress };
-            mass_samples = s.estimator.update(&ctx, &evals, inputs, last_spin_moment, h);
+            mass_samples = s.estimator.update(&ctx, evals, inputs, last_spin_moment, h);
             if let Some(why) = carry_failure(&p.failure, inputs.parcel_position[2], reference.position[2], slip) {
                 s.supervisor.fail(why);
             }
@@ -267,7 +270,7 @@ impl Controller {
         let mut applied = [ArmTorques::default(); 2];
         let mut diagnostics = [(None, 0.0); 2];
         for arm in 0..2 {
-            let eval = &evals[arm];
+            let eval = evals[arm];
             let torques = if s.supervisor.phase == Phase::Failed {
                 Ok(hold_torques(p, eval))
             } else {

@@ -175,7 +175,7 @@ impl EstimatorState {
     /// The gate: the parcel is clear of the floor (by [`LIFT_OFF_HEIGHT`]), both fingertips push
     /// at least a quarter of the squeeze mass in newtons, and the carry is not in its last 10 %
     /// (before touch-down the floor takes over part of the load, which the residual would hold).
-    pub fn update(&mut self, ctx: &EstimatorContext, evals: &[ArmEval; 2], inputs: &Inputs, spin_moment: f64, h: f64) -> [[f64; 7]; 2] {
+    pub fn update(&mut self, ctx: &EstimatorContext, evals: [&ArmEval; 2], inputs: &Inputs, spin_moment: f64, h: f64) -> [[f64; 7]; 2] {
         let p = ctx.params;
         let s = ctx.carry_progress;
         let lifted = inputs.parcel_position[2] > p.trajectory.pick[2].min(p.trajectory.place[2]) + LIFT_OFF_HEIGHT;
@@ -187,7 +187,7 @@ impl EstimatorState {
         let parcel = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
         let mut samples = [[0.0; 7]; 2];
         for arm in 0..2 {
-            let e = &evals[arm];
+            let e = evals[arm];
             let last = &self.last[arm];
             let qdd = (e.qd - last.qd) / h;
             let rotation = se3::rotation(&e.pose);
@@ -288,7 +288,7 @@ mod tests {
         let mut est = EstimatorState { last: [ArmHistory { tau, ..ArmHistory::default() }; 2], ..EstimatorState::default() };
         let ctx = EstimatorContext { params: &params, push: &[push[0]; 2], carry_progress: 0.0 };
         let lifted = Inputs { time: 0.5, normal_force: [10.0; 2], parcel_position: [0.0, -0.4, 0.2], parcel_quat: [1.0, 0.0, 0.0, 0.0], ..Inputs::default() };
-        let samples = est.update(&ctx, &[e, e], &lifted, 0.0, 1.0 / 240.0);
+        let samples = est.update(&ctx, [&e, &e], &lifted, 0.0, 1.0 / 240.0);
         for j in 0..7 {
             if phi[j].abs() > 1e-9 {
                 assert!((samples[0][j] - 2.5).abs() < 1e-9, "A{}: {}", j + 1, samples[0][j]);
@@ -297,7 +297,7 @@ mod tests {
         assert!((est.mass_arm[0] - 0.05 * 2.5).abs() < 1e-12, "{}", est.mass_arm[0]);
         let on_floor = Inputs { parcel_position: [0.0, -0.4, 0.1], ..lifted };
         let mut frozen = EstimatorState { last: est.last, ..EstimatorState::default() };
-        frozen.update(&ctx, &[e, e], &on_floor, 0.0, 1.0 / 240.0);
+        frozen.update(&ctx, [&e, &e], &on_floor, 0.0, 1.0 / 240.0);
         assert_eq!(frozen.mass_arm, [0.0; 2]);
     }
 
