@@ -19,10 +19,10 @@
 //! `J_b⁻ᵀ M J_b⁻¹`, eq. 3.21) and for the redundant 7-DoF arm alike. With a square `J_b`,
 //! `J_bᵀ η = g` (eq. 3.22), so the η-term is added in joint space as `g` directly.
 
-use nalgebra::{Cholesky, Const, Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use crate::model::se3;
+use crate::model::{FixedCholesky, se3};
 
 /// Gains of the hybrid controller. Vectors are in twist order `[ω; v]`: the first three act on
 /// orientation, the last three on position.
@@ -191,7 +191,7 @@ pub fn hybrid_torques<const N: usize>(
     gains: &HybridGains,
     state: &mut HybridState,
     arm: &ArmDynamics<N>,
-    mass_factor: &Cholesky<f64, Const<N>>,
+    mass_factor: &FixedCholesky<N>,
     target: &HybridTarget,
     posture: Option<&SVector<f64, N>>,
     h: f64,
@@ -200,7 +200,7 @@ pub fn hybrid_torques<const N: usize>(
     let chol = mass_factor;
     let m_inv_jt: SMatrix<f64, N, 6> = chol.solve(&jb.transpose());
     let lambda_inv: Matrix6<f64> = jb * m_inv_jt;
-    let lambda = lambda_inv.cholesky().ok_or(HybridError::Singular)?.inverse();
+    let lambda = FixedCholesky::new(&lambda_inv).ok_or(HybridError::Singular)?.inverse();
 
     // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
     let t_bd = se3::trans_inv(&arm.pose) * target.pose;

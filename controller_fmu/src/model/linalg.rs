@@ -2,6 +2,9 @@
 //! ~150 ns for a 7×7 factor and ~600 ns for a 6×6 inverse on the target machine; these plain
 //! row-major loops, with reciprocal pivots and the right-hand sides processed side by side, are
 //! several times faster and keep `Arm::state` + `task_space` within budget.
+//!
+//! [`FixedCholesky`] is the same factorisation in nalgebra's order of operations, for the
+//! controller's hybrid law, whose outputs are nalgebra's bit for bit.
 
 use nalgebra::SMatrix;
 
@@ -85,6 +88,84 @@ impl<const N: usize> Cholesky<N> {
     }
 }
 
+/// The Cholesky factor `A = L Lᵀ` of a symmetric positive definite N×N matrix, computed and
+/// applied in `nalgebra::Cholesky`'s order of operations (0.35: each column updated by axpys of
+/// the previous ones and divided by its pivot; forward substitution by axpys, back substitution
+/// by dot products summed from zero), so its results are nalgebra's bit for bit, on fixed-size
+/// arrays instead of nalgebra's dynamically sized views (about a third of the instructions).
+/// The controller's torques depend on these bits; [`Cholesky`] sums in another order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FixedCholesky<const N: usize> {
+    /// L, column-major: `l[j][i]` = L_ij, read only on and below the diagonal.
+    l: [[f64; N]; N],
+}
+
+impl<const N: usize> FixedCholesky<N> {
+    /// Factors A, reading only its lower triangle; `None` if A is not positive definite or not
+    /// finite (as `nalgebra::Matrix::cholesky`).
+    #[inline]
+    pub fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
+        let mut l = a.data.0;
+        for j in 0..N {
+            for k in 0..j {
+                let factor = -l[k][j];
+                let col_k = l[k];
+                for i in j..N {
+                    l[j][i] = factor * col_k[i] + l[j][i];
+                }
+            }
+            let diag = l[j][j];
+            // nalgebra: refused if zero, else `try_sqrt` (refused below zero and for NaN).
+            if !(diag > 0.0) {
+                return None;
+            }
+            let denom = diag.sqrt();
+            l[j][j] = denom;
+            for i in j + 1..N {
+                l[j][i] /= denom;
+            }
+        }
+        Some(Self { l })
+    }
+
+    /// `A⁻¹ B` (`nalgebra::Cholesky::solve`).
+    #[inline]
+    pub fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let mut x = b.data.0;
+        for column in &mut x {
+            self.solve_column(column);
+        }
+        SMatrix::from_data(nalgebra::ArrayStorage(x))
+    }
+
+    /// `A⁻¹` (`nalgebra::Cholesky::inverse`: the solve of the identity).
+    #[inline]
+    pub fn inverse(&self) -> SMatrix<f64, N, N> {
+        self.solve(&SMatrix::<f64, N, N>::identity())
+    }
+
+    /// `L⁻ᵀ L⁻¹ b` in place: nalgebra's `solve_lower_triangular_unchecked_mut`, then
+    /// `ad_solve_lower_triangular_unchecked_mut`.
+    #[inline]
+    fn solve_column(&self, b: &mut [f64; N]) {
+        let l = &self.l;
+        for i in 0..N {
+            let coeff = b[i] / l[i][i];
+            b[i] = coeff;
+            for k in i + 1..N {
+                b[k] = -coeff * l[i][k] + b[k];
+            }
+        }
+        for i in (0..N).rev() {
+            let mut dot = 0.0;
+            for k in i + 1..N {
+                dot += l[i][k] * b[k];
+            }
+            b[i] = (b[i] - dot) / l[i][i];
+        }
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -127,5 +208,40 @@ mod tests {
         indefinite[(2, 2)] = f64::NAN;
         assert!(Cholesky::new(&indefinite).is_none());
         assert!(Cholesky::<3>::nan().solve(&nalgebra::Vector3::new(1.0, 2.0, 3.0)).iter().all(|x| x.is_nan()));
+    }
+
+    /// The fixed-size factor, its solves and its inverse equal nalgebra's bit for bit, on 6×6
+    /// and 7×7 matrices of very different conditioning (including ones with zeros), and it
+    /// refuses what nalgebra refuses.
+    #[test]
+    fn fixed_cholesky_is_nalgebras_bit_for_bit() {
+        fn check<const N: usize>(rng: &mut ChaCha8Rng) {
+            for k in 0..500 {
+                let mut b = SMatrix::<f64, N, N>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                if k % 5 == 0 {
+                    b[(N - 1, 0)] = 0.0;
+                    b[(1, 1)] = 0.0;
+                }
+                let scale = 10f64.powi(rng.random_range(-6..6));
+                let a = b * b.transpose() * scale + SMatrix::<f64, N, N>::identity() * 10f64.powi(rng.random_range(-9..0));
+                let ours = FixedCholesky::new(&a).expect("spd");
+                let theirs = a.cholesky().expect("spd");
+                let rhs = SMatrix::<f64, N, 6>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(ours.solve(&rhs).as_slice()), bits(theirs.solve(&rhs).as_slice()));
+                let v = SMatrix::<f64, N, 1>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                assert_eq!(bits(ours.solve(&v).as_slice()), bits(theirs.solve(&v).as_slice()));
+                assert_eq!(bits(ours.inverse().as_slice()), bits(theirs.inverse().as_slice()));
+            }
+            let mut bad = SMatrix::<f64, N, N>::identity();
+            for x in [-1.0, 0.0, -0.0, f64::NAN] {
+                bad[(N - 1, N - 1)] = x;
+                assert_eq!(FixedCholesky::new(&bad).is_none(), bad.cholesky().is_none(), "{x}");
+                assert!(FixedCholesky::new(&bad).is_none());
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(51);
+        check::<6>(&mut rng);
+        check::<7>(&mut rng);
     }
 }
