@@ -333,8 +333,9 @@ impl<M: Model> Instance<M> {
         if let Err(s) = self.prepare("fmi2GetReal") {
             return s;
         }
+        let (variables, data) = (M::variables(), self.model.data());
         for (&vr, out) in vrs.iter().zip(values) {
-            match Self::variable(vr).and_then(|v| v.get_real(self.model.data())) {
+            match variables.get(vr as usize).and_then(|v| v.get_real(data)) {
                 Some(x) => *out = x,
                 None => return self.unknown("fmi2GetReal", vr, "a Real variable"),
             }
@@ -346,8 +347,9 @@ impl<M: Model> Instance<M> {
         if let Err(s) = self.prepare("fmi2GetInteger") {
             return s;
         }
+        let (variables, data) = (M::variables(), self.model.data());
         for (&vr, out) in vrs.iter().zip(values) {
-            match Self::variable(vr).and_then(|v| v.get_integer(self.model.data())) {
+            match variables.get(vr as usize).and_then(|v| v.get_integer(data)) {
                 Some(x) => *out = x,
                 None => return self.unknown("fmi2GetInteger", vr, "an Integer variable"),
             }
@@ -387,10 +389,15 @@ impl<M: Model> Instance<M> {
 
     pub fn set_real(&mut self, vrs: &[fmi2ValueReference], values: &[f64]) -> fmi2Status {
         const F: &str = "fmi2SetReal";
+        let variables = M::variables();
         for (&vr, &x) in vrs.iter().zip(values) {
-            let Some(v) = Self::variable(vr) else { return self.unknown(F, vr, "a Real variable") };
+            let Some(v) = variables.get(vr as usize) else { return self.unknown(F, vr, "a Real variable") };
             let Access::Real { set, .. } = v.port.access else { return self.unknown(F, vr, "a Real variable") };
-            if let Err(s) = self.settable(F, vr, v.causality(), &v.name) {
+            // An input is settable in every mode SET allows: the check is for the others only
+            // (the master sets the inputs every step).
+            if v.causality() != Causality::Input
+                && let Err(s) = self.settable(F, vr, v.causality(), &v.name)
+            {
                 return s;
             }
             if let Some(set) = set {

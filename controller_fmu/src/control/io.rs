@@ -26,9 +26,14 @@ pub struct Inputs {
 impl Inputs {
     /// Whether every input is finite.
     pub fn is_finite(&self) -> bool {
-        let arrays = self.q.iter().chain(self.qd.iter()).flatten();
+        // Slice by slice without early exit (a chained iterator cost ~20 instructions a number).
+        let finite = |xs: &[f64]| xs.iter().fold(true, |all, v| all & v.is_finite());
         self.time.is_finite()
-            && arrays.chain(&self.normal_force).chain(&self.parcel_position).chain(&self.parcel_quat).all(|v| v.is_finite())
+            & finite(self.q.as_flattened())
+            & finite(self.qd.as_flattened())
+            & finite(&self.normal_force)
+            & finite(&self.parcel_position)
+            & finite(&self.parcel_quat)
     }
 }
 
