@@ -111,18 +111,18 @@ impl<const N: usize> FixedCholesky<N> {
                 let factor = -l[k][j];
                 let col_k = l[k];
                 for i in j..N {
-                    l[j][i] = factor * col_k[i] + l[j][i];
+                    l[j][i] += factor * col_k[i];
                 }
             }
             let diag = l[j][j];
             // nalgebra: refused if zero, else `try_sqrt` (refused below zero and for NaN).
-            if !(diag > 0.0) {
+            if diag.is_nan() || diag <= 0.0 {
                 return None;
             }
             let denom = diag.sqrt();
             l[j][j] = denom;
-            for i in j + 1..N {
-                l[j][i] /= denom;
+            for x in &mut l[j][j + 1..] {
+                *x /= denom;
             }
         }
         Some(Self { l })
@@ -153,7 +153,7 @@ impl<const N: usize> FixedCholesky<N> {
             let coeff = b[i] / l[i][i];
             b[i] = coeff;
             for k in i + 1..N {
-                b[k] = -coeff * l[i][k] + b[k];
+                b[k] += -coeff * l[i][k];
             }
         }
         for i in (0..N).rev() {
