@@ -735,7 +735,7 @@ pub struct MassLimit {
 }
 
 /// Highest mass tried by [`run_mass_limit`] (kg).
-pub const MASS_CAP_KG: f64 = 20.0;
+pub const MASS_CAP_KG: f64 = 30.0;
 
 /// Table 4.3 extended upward: for each size, 8 kg, 9 kg, … until the first failure, into
 /// `out/table-4.3-extended/`. Returns the Markdown table and the limits.

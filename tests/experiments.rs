@@ -260,13 +260,14 @@ fn a_killed_run_resumes_to_the_same_files_as_an_uninterrupted_one_with_other_job
 }
 
 #[test]
-fn the_first_failing_masses_are_19_and_19_kg() {
-    // Table 4.3 extended upward fails first at 19 kg (0.2 and 0.3 m) and not up to 20 kg
-    // (0.4 m) since the 2 s carry runs inside the velocity limits at the tool pitch chosen for
-    // it (issue 13; before, outside them, at 12, 12 and 14 kg). The pair on each side of each
-    // limit (the search below them, 8 kg up, is `experiment table-4.3-extended`).
+fn the_first_failing_masses_are_21_and_22_kg() {
+    // Table 4.3 extended upward fails first at 21 kg (0.2 m) and 22 kg (0.3 m) since the squeeze
+    // is capped at what the arms' torques can push (issue 15; 19 and 19 kg before, when the slip
+    // loop's squeeze saturated the wrists; 12, 12 and 14 kg before issue 13's timing, outside
+    // the velocity limits). The pair on each side of each limit (the search below them, 8 kg up,
+    // is `experiment table-4.3-extended`).
     let v = [Variant::GRID[0]];
-    let pairs = [(0.2, 18.0), (0.3, 18.0)];
+    let pairs = [(0.2, 20.0), (0.3, 21.0)];
     let cells: Vec<ex::Cell> = pairs
         .iter()
         .flat_map(|&(size, ok)| [ok, ok + 1.0].map(|mass| ex::Cell { mass, size, com: [0.0; 3], start_x: 0.0, duration: 2.0, thesis_success: false }))
@@ -283,32 +284,18 @@ fn the_first_failing_masses_are_19_and_19_kg() {
 
 #[test]
 fn the_robustness_grids_succeed_in_every_cell() {
-    // Tables 4.3 and 4.5 succeed in every cell (18/18, 8/8) with either form of eq. 3.4 (4.6's
-    // 3/3 is checked by the killed-run test above), the limits only reported. Table 4.4 did too
-    // until issue 13's timing; its 0.3 m parcel's 2 s carry now runs at the steeper tool pitch
-    // that keeps it inside the velocity limits, and there four of the ±y centres of mass slip or
-    // miss (15/18 and 14/18; at the configured pitch they succeeded with the wrists at up to 3×
-    // their datasheet speed, and fail the same cells enforced either way): pinned, to be fixed.
+    // Tables 4.3, 4.4 and 4.5 succeed in every cell (18/18, 18/18, 8/8) with either form of
+    // eq. 3.4 (4.6's 3/3 is checked by the killed-run test above), the limits only reported.
+    // Table 4.4's ±y centres of mass slipped or missed in four cells after issue 13's steeper
+    // tool pitch, until the squeeze was capped at what the arms' torques can push (issue 15).
     let out = temp_dir("grids");
     let opts = GridOptions { out: &out, jobs: 2, resume: false };
-    let slipped = Some("slipped".to_string());
-    let missed = Some("missed_target".to_string());
-    let expected_t44 = vec![
-        (3, Eq34Form::Thesis, slipped.clone()),
-        (9, Eq34Form::Physics, slipped.clone()),
-        (9, Eq34Form::Thesis, slipped.clone()),
-        (14, Eq34Form::Physics, missed.clone()),
-        (14, Eq34Form::Thesis, missed),
-        (15, Eq34Form::Physics, slipped.clone()),
-        (15, Eq34Form::Thesis, slipped),
-    ];
     for (name, cells) in [("t43", &ex::TABLE_4_3[..]), ("t44", &ex::TABLE_4_4[..]), ("t45", &ex::TABLE_4_5[..])] {
         let r = ex::run_grid(name, cells, &Variant::GRID, &opts).unwrap();
         let mut failed: Vec<_> =
             r.iter().filter(|r| !r.verdicts.thesis.success).map(|r| (r.index, r.variant.eq34, r.verdicts.thesis.failure().map(str::to_string))).collect();
         failed.sort_by_key(|f| (f.0, f.1 == Eq34Form::Thesis));
-        let expected = if name == "t44" { expected_t44.clone() } else { vec![] };
-        assert_eq!(failed, expected, "{name}");
+        assert_eq!(failed, vec![], "{name}");
         assert_eq!(r.len(), 2 * cells.len());
     }
     std::fs::remove_dir_all(&out).unwrap();

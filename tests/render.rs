@@ -239,7 +239,7 @@ fn bad_video_flags_are_input_errors() {
 #[test]
 fn a_failed_episode_s_key_frames_end_with_the_failure_in_time_order() {
     let mut sc = Scenario::default();
-    // 24 kg: far past the first failing mass (19 kg since issue 13's timing; 16 kg dropped before).
+    // 24 kg: past the first failing mass (21 kg since the squeeze cap, 19 kg before it).
     sc.scene.parcel_mass = 24.0;
     // Limits reported: enforced, a wrist's safety stop would end it before the slip.
     sc.limits = parcel_lift::limits::LimitMode::Report;
