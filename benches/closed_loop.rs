@@ -43,6 +43,8 @@ struct Recording {
 }
 
 fn record(sc: &Scenario) -> Recording {
+    // The whole episode is what is timed: the limits only reported (see below).
+    let sc = &Scenario { limits: parcel_lift::limits::LimitMode::Report, ..sc.clone() };
     let mut plant = MujocoPlant::new(&sc.scene).expect("scene");
     let mut native = NativeBackend(Controller::new(sc.controller).expect("params"));
     let e = run_episode(&mut plant, &mut native, sc).expect("episode");
