@@ -92,12 +92,15 @@ pub fn run_limits_and_beliefs(out: &Path) -> Result<(String, LimitsAndBeliefs)> 
         sc.controller.trajectory.timing = TimingMode::Fastest;
         sc
     };
-    let timing = vec![run_default("timing = fixed (2 s carry)", &default_scenario())?, run_default("timing = fastest", &fastest)?];
+    let fixed = run_default("timing = fixed (2 s carry)", &default_scenario())?;
+    // The same episode is the sensors' noise-free reference.
+    let truth = DefaultRun { setting: "sensors off (the truth)".into(), summary: fixed.summary.clone() };
+    let timing = vec![fixed, run_default("timing = fastest", &fastest)?];
     let mut nominal = Scenario { sensors: SensorSpec::named(SensorNoise::Nominal, SENSOR_SEED), ..default_scenario() };
     let untuned = nominal.clone();
     nominal.controller.perception = SensorNoise::Nominal.perception();
     let sensors = vec![
-        run_default("sensors off (the truth)", &default_scenario())?,
+        truth,
         run_default(&format!("sensors nominal, seed {SENSOR_SEED}, observer tuned for them"), &nominal)?,
         run_default(&format!("sensors nominal, seed {SENSOR_SEED}, observer off (the input as it is)"), &untuned)?,
     ];

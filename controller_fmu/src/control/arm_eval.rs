@@ -61,7 +61,6 @@ impl ArmEval {
         }
     }
 
-    /// Fingertip centre, world frame.
     /// The largest push (N) the fingertip can exert along `push` (world) with each joint's torque
     /// within `torque_bound` (N·m) less what the model's bias (gravity, payload, Coriolis) takes:
     /// a push f through the fingertip centre needs `f J_bᵀ [0; Rᵀ push]` of the joints. Beyond
@@ -75,6 +74,7 @@ impl ArmEval {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Fingertip centre, world frame.
     pub fn fingertip_position(&self) -> Vector3<f64> {
         se3::translation(&self.pose)
     }

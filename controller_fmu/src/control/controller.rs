@@ -171,9 +171,10 @@ impl Controller {
         let (model0, model1) = (plan.models[0].state(&q[0]), plan.models[1].state(&q[1]));
         let models = [&model0, &model1];
 
+        let tips = models.map(|m| crate::model::se3::translation(m.kinematics().pose_world()));
+
         // Perception: the parcel's pose from the sensor, followed with the fingertips while held.
-        let midpoint =
-            0.5 * (crate::model::se3::translation(models[0].kinematics().pose_world()) + crate::model::se3::translation(models[1].kinematics().pose_world()));
+        let midpoint = 0.5 * (tips[0] + tips[1]);
         let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Release);
         let observed = s.observer.observe(&p.perception, inputs, &midpoint, held_now, h);
         let inputs = &observed;
@@ -193,7 +194,6 @@ impl Controller {
                 s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world(), inputs.parcel_position[2]);
             }
             if next == Phase::Carry {
-                let tips = [0, 1].map(|arm| crate::model::se3::translation(models[arm].kinematics().pose_world()));
                 s.grip = GripState::at_lift_off(inputs, &tips);
             }
             s.supervisor.phase = next;
@@ -224,7 +224,6 @@ impl Controller {
         };
         let (eval0, eval1) = (eval(0), eval(1));
         let evals = [&eval0, &eval1];
-        let tips = evals.map(ArmEval::fingertip_position);
         // The squeezed parcel moves with the fingertips along x.
         let parcel_vx = 0.5 * evals.iter().map(|e| e.fingertip_velocity().x).sum::<f64>();
 

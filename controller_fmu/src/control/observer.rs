@@ -74,44 +74,45 @@ impl ParcelObserver {
         if p.is_ideal() {
             return *inputs;
         }
-        let mid: [f64; 3] = (*midpoint).into();
+        let mid = *midpoint;
         self.newest = (self.newest + 1) % HISTORY;
-        self.midpoints[self.newest] = mid;
+        self.midpoints[self.newest] = mid.into();
         let lag = ((p.latency / h).round() as usize).min(MAX_LATENCY_STEPS);
-        let measured_at = self.midpoints[(self.newest + HISTORY - lag) % HISTORY];
+        let measured_at = Vector3::from(self.midpoints[(self.newest + HISTORY - lag) % HISTORY]);
         if !self.started {
             *self = Self {
                 started: true,
                 target: inputs.parcel_position,
                 position: inputs.parcel_position,
                 quat: inputs.parcel_quat,
-                midpoints: [mid; HISTORY],
+                midpoints: [mid.into(); HISTORY],
                 ..*self
             };
         }
         // Into or out of the fingertips' frame when the parcel is taken or let go.
+        let (mut position, mut target) = (Vector3::from(self.position), Vector3::from(self.target));
         if held != self.held {
-            let shift = |v: [f64; 3], m: [f64; 3], sign: f64| [0, 1, 2].map(|k| v[k] + sign * m[k]);
-            let sign = if held { -1.0 } else { 1.0 };
-            self.position = shift(self.position, mid, sign);
-            self.target = shift(self.target, measured_at, sign);
+            let (now, then) = if held { (-mid, -measured_at) } else { (mid, measured_at) };
+            (position, target) = (position + now, target + then);
             self.held = held;
         }
         let new_sample = inputs.parcel_position != self.last_position || inputs.parcel_quat != self.last_quat;
         if new_sample {
             self.last_position = inputs.parcel_position;
             self.last_quat = inputs.parcel_quat;
-            self.target = if held { [0, 1, 2].map(|k| inputs.parcel_position[k] - measured_at[k]) } else { inputs.parcel_position };
+            let sample = Vector3::from(inputs.parcel_position);
+            target = if held { sample - measured_at } else { sample };
         }
         // A first-order low-pass toward the latest sample at every step: smooth between samples.
         let gain = if p.filter_time_constant > 0.0 { (h / p.filter_time_constant).min(1.0) } else { 1.0 };
-        self.position = [0, 1, 2].map(|k| self.position[k] + gain * (self.target[k] - self.position[k]));
+        position += (target - position) * gain;
+        (self.position, self.target) = (position.into(), target.into());
         let estimate = unit(&self.quat);
         let error = estimate.rotation_to(&unit(&inputs.parcel_quat)).scaled_axis();
         let q = UnitQuaternion::from_scaled_axis(error * gain) * estimate;
         self.quat = [q.w, q.i, q.j, q.k];
-        let position = if held { [0, 1, 2].map(|k| self.position[k] + mid[k]) } else { self.position };
-        Inputs { parcel_position: position, parcel_quat: self.quat, ..*inputs }
+        let world = if held { position + mid } else { position };
+        Inputs { parcel_position: world.into(), parcel_quat: self.quat, ..*inputs }
     }
 }
 
