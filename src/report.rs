@@ -238,6 +238,21 @@ fn analysis_markdown(f: &Findings) -> String {
             outcome(&d.result),
         );
     }
+    if let (Some(d), Some(fixed)) = (by("table-4.4", "default"), by("table-4.4", "wrists' target fixed")) {
+        md += &format!(
+            "- *The wrists level the parcel (table 4.4).* At lift-off the {} kg parcel turns a few degrees between the fingertips \
+             before the squeeze has grown to its moment. With the tools' orientation target held fixed, the wrists' servo fights the \
+             spin loop's moment and the parcel stays turned; its low edge touches the floor in the carry's descent, and the wrists, \
+             loaded with the moment, whip past their velocity limit. New here: the tools' target turns about the grasp axis against \
+             the parcel's turn, ψ̇ = −k θ with k = `force_closure.wrist_level_rate` = {} 1/s (integrated, so the vision sensor's noise \
+             does not reach the wrists). Target fixed: {}; levelled (default): {}.
+",
+            d.cell.mass,
+            controller_fmu::control::Params::default().force_closure.wrist_level_rate,
+            outcome(&fixed.result),
+            outcome(&d.result),
+        );
+    }
     let fc = controller_fmu::control::Params::default();
     if let (Some(d), Some(off)) = (by("table-4.3-extended", "default"), by("table-4.3-extended", "slip loop off")) {
         md += &format!(

@@ -33,9 +33,11 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         // (84.1 against 85.4 N). rapier's rigid contacts spike at lift-off, and the slip loop
         // answers a spike with more squeeze: in fig. 4.2's non-adaptive case the ratio was 1.267
         // (115.5 against 91.2 N) at the configured tool pitch; at the pitch issue 13's timing
-        // chooses for the 2 s carry it is 1.022 (84.7 against 82.9 N). Each pinned within ±0.05.
+        // chooses for the 2 s carry it was 1.022 (84.7 against 82.9 N), and since the wrists level
+        // the parcel (issue 15) it is 1.461 (125.6 against 86.0 N): rapier's parcel turns more at
+        // lift-off, and the squeeze follows the spin loop's demand. Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
-        let measured = if row.case.group == "fig-4.2" { 1.022 } else { 0.985 };
+        let measured = if row.case.group == "fig-4.2" { 1.461 } else { 0.985 };
         assert!(
             (ratio - measured).abs() < 0.05,
             "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",

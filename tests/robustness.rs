@@ -54,3 +54,28 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "saturated: {:?}", s.torque_saturated_s);
     assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
 }
+
+/// The wrists level the parcel. Table 4.4's 7 kg parcel with its CoM 0.075 m off the grasp
+/// axis in +y turns 4.7° between the fingertips at lift-off, before the squeeze has grown to the
+/// moment. With the tools' orientation target fixed, the wrists' servo fought the spin loop's
+/// moment, so the parcel stayed turned (6.1°), its low edge touched the floor in the carry's
+/// descent and the wrists, loaded with that moment, whipped (arm 2 A7 at 1.08× its limit,
+/// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
+#[test]
+fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
+    use parcel_lift::experiments::{Cell, Variant, cell_scenario};
+    use parcel_lift::limits::LimitMode;
+    let c = Cell { mass: 7.0, size: 0.3, com: [0.0, 0.075, 0.0], start_x: 0.0, duration: 2.0, thesis_success: true };
+    let run = |wrist_level_rate: f64| {
+        let mut sc = cell_scenario(&c, &Variant::GRID[0]);
+        sc.limits = LimitMode::Enforce;
+        sc.controller.force_closure.wrist_level_rate = wrist_level_rate;
+        run_scenario(&sc.consistent()).expect("runs").summary
+    };
+    let s = run(5.0);
+    assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
+    assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
+    let fixed = run(0.0);
+    assert_eq!(fixed.failure.as_deref(), Some("velocity_limit"), "{:?}", fixed.failure_detail);
+    assert_eq!(fixed.velocity_stop.map(|v| (v.arm, v.joint)), Some((2, "A7".into())));
+}

@@ -248,6 +248,7 @@ pub static PORTS: &[Port] = &[
     real!(param "force_closure.kd_x", SCALAR, Some("1/s"), "Derivative gain of the x position loop (eq. 3.6)", |d, _| d.params.force_closure.kd_x),
     real!(param "force_closure.mu_torsion", SCALAR, Some("m"), "Torsional friction coefficient between fingertip and parcel: a contact holds at most mu_torsion times its normal force about its normal", |d, _| d.params.force_closure.mu_torsion),
     real!(param "force_closure.spin_bandwidth", SCALAR, Some("rad/s"), "Bandwidth of the loop that holds the parcel's orientation about the grasp axis through torsional friction (0: off)", |d, _| d.params.force_closure.spin_bandwidth),
+    real!(param "force_closure.wrist_level_rate", SCALAR, Some("1/s"), "Rate at which the tools' orientation target turns about the grasp axis against the parcel's turn, levelling it (0: fixed target)", |d, _| d.params.force_closure.wrist_level_rate),
     real!(param "force_closure.max_internal_force", SCALAR, Some("N"), "Upper bound of the internal force the torsional requirement or slip may demand (each fingertip pushes half)", |d, _| d.params.force_closure.max_internal_force),
     real!(param "force_closure.slip_onset", SCALAR, Some("m"), "Slip between the fingertips since lift-off beyond which the parcel counts as sliding", |d, _| d.params.force_closure.slip_onset),
     real!(param "force_closure.slip_speed", SCALAR, Some("m/s"), "Slip speed above which the parcel counts as sliding", |d, _| d.params.force_closure.slip_speed),

@@ -51,6 +51,10 @@ pub struct ForceClosureParams {
     /// Bandwidth ω of the loop that holds the parcel's orientation about the grasp axis through
     /// torsional friction (rad/s; its three closed-loop poles are at −ω); 0 switches it off.
     pub spin_bandwidth: f64,
+    /// Rate at which both tools' orientation target turns about the grasp axis against the
+    /// parcel's turn (1/s), so that the wrists level a parcel that turned between the
+    /// fingertips; 0 keeps the target fixed, as does the spin loop off. See [`GripState::wrist_turn`](super::grip::GripState).
+    pub wrist_level_rate: f64,
     /// Upper bound of the internal force that the torsional requirement or slip may demand (N);
     /// the fingertips each push half of it.
     pub max_internal_force: f64,
@@ -74,6 +78,7 @@ impl Default for ForceClosureParams {
             kd_x: 10.0,
             mu_torsion: 0.02,
             spin_bandwidth: 10.0,
+            wrist_level_rate: 5.0,
             max_internal_force: 600.0,
             slip_onset: 0.006,
             slip_speed: 0.03,

@@ -29,6 +29,13 @@ pub struct GripState {
     pub last_slip: f64,
     /// The internal force that slip has demanded so far (N), see [`slip_internal_force`].
     pub slip_force: f64,
+    /// The turn of both tools' orientation target about the grasp axis (rad):
+    /// `ψ̇ = −k θ`, k = `wrist_level_rate`. At lift-off the parcel turns between the fingertips
+    /// before the squeeze has grown to its moment; a target held fixed then keeps it turned
+    /// (the wrists' servo fights the spin loop's moment), its low edge touches the floor in the
+    /// carry's descent and the loaded wrists whip. Integrated, the turn is also deaf to the
+    /// vision sensor's noise, which a servo on the measured turn itself passes to the wrists.
+    pub wrist_turn: f64,
 }
 
 /// What the grip loops need to know of the parcel they hold.
@@ -72,7 +79,10 @@ impl GripState {
         // A parcel sliding between the fingertips needs more squeeze than eq. 3.4 gave it.
         let slip_rate = (slip - self.last_slip) / h;
         let slip_force = slip_internal_force(fc, self.slip_force, f_eq34, slip, slip_rate, h);
-        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, ..*self };
+        // Part of the spin loop: off with it.
+        let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
+        let wrist_turn = self.wrist_turn - level_rate * spin * h;
+        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, wrist_turn, ..*self };
         moment
     }
 }
@@ -142,5 +152,14 @@ mod tests {
         assert_eq!(grip.integral, 0.0, "no wind-up while capped");
         assert!(grip.slip_force > 150.0, "sliding at 2.4 m/s raises the squeeze: {}", grip.slip_force);
         assert_eq!((grip.last_spin, grip.last_slip), (spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), slip));
+        // The wrists' target turns against the turn, at `wrist_level_rate`: ψ = −k θ h.
+        assert!((grip.wrist_turn + fc.wrist_level_rate * grip.last_spin * h).abs() < 1e-15, "{}", grip.wrist_turn);
+        assert!(grip.wrist_turn < 0.0);
+        // With the spin loop off the target stays where it was.
+        let off = ForceClosureParams { spin_bandwidth: 0.0, ..fc };
+        let mut still = GripState::at_lift_off(&inputs, &tips);
+        inputs.parcel_quat = about_x(0.2);
+        still.update(&HeldParcel { params: &off, ..held }, &inputs, slip, 150.0, h);
+        assert_eq!(still.wrist_turn, 0.0);
     }
 }

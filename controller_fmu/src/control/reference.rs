@@ -77,6 +77,9 @@ pub struct Contact {
     pub push: f64,
     pub measured: f64,
     pub spin_moment: f64,
+    /// The turn of the tool's orientation target about the grasp axis (rad, world x) that
+    /// levels the parcel, [`GripState::wrist_turn`](super::grip::GripState).
+    pub wrist_turn: f64,
 }
 
 /// A phase, the time since it began and its duration (s).
@@ -127,19 +130,21 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                 }
                 _ => (se3::translation(&segment.start), Vector3::zeros(), Vector3::zeros()),
             };
-            // The tool keeps one orientation from squeeze through the carry: any turn of the
-            // sphere would roll it over the face and walk the contact point off the parcel's
-            // centre line (a lever for gravity about the contact axis), or spin the parcel.
+            // The tool keeps one orientation from squeeze through the carry, but for the turn
+            // about the grasp axis that levels the parcel: any other turn of the sphere would
+            // roll it over the face and walk the contact point off the parcel's centre line (a
+            // lever for gravity about the contact axis), or spin the parcel.
             // Over the release that orientation fades into where the tool is: the difference is
             // the wrist's deflection under the contacts' moment, which whips the wrist once they
             // let go.
             let rotation = match phase {
                 Phase::Squeeze => plan.tool_rotation(arm, &position, pitch),
                 Phase::Release => {
-                    let r0 = segment.carry_rotation;
+                    let r0 = turned_about_x(&segment.carry_rotation, contact.wrist_turn);
                     let deflection = se3::log_so3(&(r0.transpose() * se3::rotation(pose)));
                     r0 * se3::exp_so3(&(deflection * quintic_time_scaling(since, duration).0))
                 }
+                Phase::Carry => turned_about_x(&segment.carry_rotation, contact.wrist_turn),
                 _ => segment.carry_rotation,
             };
             // Along the push the position is force-controlled: desire where the tip is.
@@ -159,6 +164,11 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             })
         }
     }
+}
+
+/// `r` turned by `angle` about world x, the grasp axis.
+fn turned_about_x(r: &Matrix3<f64>, angle: f64) -> Matrix3<f64> {
+    se3::exp_so3(&(Vector3::x() * angle)) * r
 }
 
 /// Body twist and its rate of a frame with constant rotation `r` moving at world velocity `v`
@@ -217,7 +227,7 @@ mod tests {
         segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
-        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0 };
+        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0 };
         let at = |phase| PhaseTime { phase, since: 1.0, duration: 2.0 };
         let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &contact, &pose).unwrap();
         let p = se3::translation(&t.pose);
