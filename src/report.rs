@@ -245,8 +245,7 @@ fn analysis_markdown(f: &Findings) -> String {
              spin loop's moment and the parcel stays turned; its low edge touches the floor in the carry's descent, and the wrists, \
              loaded with the moment, whip past their velocity limit. New here: the tools' target turns about the grasp axis against \
              the parcel's turn, ψ̇ = −k θ with k = `force_closure.wrist_level_rate` = {} 1/s (integrated, so the vision sensor's noise \
-             does not reach the wrists). Target fixed: {}; levelled (default): {}.
-",
+             does not reach the wrists). Target fixed: {}; levelled (default): {}.\n",
             d.cell.mass,
             controller_fmu::control::Params::default().force_closure.wrist_level_rate,
             outcome(&fixed.result),

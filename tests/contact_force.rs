@@ -72,9 +72,9 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
     // left out. Measured (7 kg, before issue 13): the largest moment was 1.077 × the cap, at 4.646 s, while the contacts
     // slip in spin (the 8 % above it is the estimate's error or the cap lagging the normal force
     // by a substep; with the plant's cap made 3× too large this measures 1.58 × and fails).
-    // Since the wrists level the parcel (issue 15) the 5 kg cell measures 1.148 × at 6.79 s, in
-    // the carry's descent, where the tools turn the parcel back: the estimate's error there is
-    // not yet separated from a cap exceeded, so the bound is 1.2, still below the 1.58 ×.
+    // Once the parcel rests on the floor (the carry's last 0.08 s) the floor carries part of the
+    // moment, which the estimate books on the fingertips: those steps are left out too (with
+    // the wrists levelling the parcel they read 1.148 × at 6.79 s; without them, 1.069 × at 5.075 s).
     let model = Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa");
     let cell = parcel_lift::experiments::TABLE_4_4[2];
     assert_eq!((cell.mass, cell.com), (5.0, [0.0, 0.075, 0.0]));
@@ -87,7 +87,8 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
         let (s, next) = (&w[0], &w[1]);
         for arm in 0..2 {
             let qdd = (SVector::<f64, 7>::from(next.inputs.qd[arm]) - SVector::from(s.inputs.qd[arm])) / h;
-            if qdd.norm() > 50.0 || s.inputs.time < carry_start + 0.2 {
+            let on_floor = s.inputs.parcel_position[2] < 0.5 * cell.size + 1e-3;
+            if qdd.norm() > 50.0 || s.inputs.time < carry_start + 0.2 || on_floor {
                 continue;
             }
             let m = spin_moment_from_torques(&model, &s.inputs.q[arm], &s.inputs.qd[arm], &qdd, &s.sensors.tau_applied[arm]);
@@ -99,5 +100,5 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
     }
     eprintln!("largest torsional moment: {:.3} × the cap, at {:.3} s", worst.0, worst.1);
     assert!(worst.0 > 0.9, "the contacts reach their torsional cap: {worst:?}");
-    assert!(worst.0 < 1.2, "a torsional moment of {:.3} × the cap at {} s", worst.0, worst.1);
+    assert!(worst.0 < 1.1, "a torsional moment of {:.3} × the cap at {} s", worst.0, worst.1);
 }

@@ -34,8 +34,9 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         // answers a spike with more squeeze: in fig. 4.2's non-adaptive case the ratio was 1.267
         // (115.5 against 91.2 N) at the configured tool pitch; at the pitch issue 13's timing
         // chooses for the 2 s carry it was 1.022 (84.7 against 82.9 N), and since the wrists level
-        // the parcel (issue 15) it is 1.461 (125.6 against 86.0 N): rapier's parcel turns more at
-        // lift-off, and the squeeze follows the spin loop's demand. Each pinned within ±0.05.
+        // the parcel (issue 15) it is 1.461 (125.6 against 86.0 N): rapier's peak is one step at
+        // touch-down, the end of the carry's descent (78 N on either side; the same step read
+        // 84.7 N with the wrists' target fixed). Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
         let measured = if row.case.group == "fig-4.2" { 1.461 } else { 0.985 };
         assert!(

@@ -162,17 +162,16 @@ def test_spinning_friction_holds_the_parcel(tmp_path):
 
 def test_an_off_axis_parcel_is_held_at_the_torsional_capacity(tmp_path):
     """Table 4.4's 5 kg cell with the CoM 75 mm off centre along +y: the spin loop squeezes until
-    torsional friction holds the gravity moment: at least the cap f_i = m g d / μ_t. Measured
-    234.1 N against the cap's 183.9 N (1.27×; at the configured tool pitch, before the
-    limit-aware timing chose a steeper one for the 2 s carry, Bullet's hard friction rows held
-    it at the cap, 184 N; MuJoCo's soft contacts ended at 306 N)."""
+    torsional friction holds the gravity moment. Both contacts hold μ_t (N₁ + N₂), so each
+    fingertip needs at least N = m g d / (2 μ_t) = 92.0 N. Measured: the larger fingertip force
+    is 115.4 N (1.25×) since the wrists level the parcel; it was 234.1 N (2.55×) with the
+    wrists' target fixed. Earlier, at the configured tool pitch and before the limit-aware
+    timing, it was 184 N, and MuJoCo's soft contacts ended at 306 N. (Until this issue the
+    test compared the per-fingertip force with the two contacts' 183.9 N.)"""
     xml, cosim = scene(tmp_path, "[scene]\nparcel_mass = 5.0\nparcel_size = [0.3, 0.3, 0.3]\nparcel_com_offset = [0.0, 0.075, 0.0]\n\n[controller.trajectory]\nduration = 2.0\n")
     truth = cosim_pybullet.scene_from_mjcf(xml)
     _, summary = cosim_pybullet.run(xml, cosim, FMU)
     assert summary["success"], summary
-    cap = -truth["gravity"][2] * truth["parcel_mass"] * 0.075 / truth["torsional_friction"]
-    print(f"carry squeeze {summary['carry_peak_normal_force_n']:.1f} N, m g d / mu_t = {cap:.1f} N")
-    # Since the wrists level the parcel (issue 15) Bullet holds it with 115.4 N, 0.63x the cap:
-    # the parcel no longer turns, so the spin loop asks little, and Bullet's contact carries the
-    # moment below m g d / mu_t (not a single point contact); why is open (issue 15).
-    assert 0.55 <= summary["carry_peak_normal_force_n"] / cap < 0.72
+    cap = -truth["gravity"][2] * truth["parcel_mass"] * 0.075 / (2 * truth["torsional_friction"])
+    print(f"carry squeeze {summary['carry_peak_normal_force_n']:.1f} N per fingertip, m g d / (2 mu_t) = {cap:.1f} N")
+    assert 1.0 <= summary["carry_peak_normal_force_n"] / cap < 1.35

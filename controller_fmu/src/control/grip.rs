@@ -29,12 +29,10 @@ pub struct GripState {
     pub last_slip: f64,
     /// The internal force that slip has demanded so far (N), see [`slip_internal_force`].
     pub slip_force: f64,
-    /// The turn of both tools' orientation target about the grasp axis (rad):
-    /// `ψ̇ = −k θ`, k = `wrist_level_rate`. At lift-off the parcel turns between the fingertips
-    /// before the squeeze has grown to its moment; a target held fixed then keeps it turned
-    /// (the wrists' servo fights the spin loop's moment), its low edge touches the floor in the
-    /// carry's descent and the loaded wrists whip. Integrated, the turn is also deaf to the
-    /// vision sensor's noise, which a servo on the measured turn itself passes to the wrists.
+    /// The turn of both tools' orientation target about the grasp axis (rad), `ψ̇ = −k θ` with
+    /// k = `wrist_level_rate`: the wrists level a parcel that turned between the fingertips at
+    /// lift-off, where a fixed target would hold it turned against the spin loop. Integrated,
+    /// so the vision sensor's noise on θ does not reach the wrists.
     pub wrist_turn: f64,
 }
 
