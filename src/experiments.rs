@@ -807,7 +807,7 @@ pub struct Ablation {
 type Change = (&'static str, &'static str, Cell, fn(&mut Scenario));
 
 /// The cells and changes of [`run_ablations`].
-pub const ABLATIONS: [Change; 10] = [
+pub const ABLATIONS: [Change; 12] = [
     ("table-4.4", "default", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |_| {}),
     ("table-4.4", "spin loop off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.spin_bandwidth = 0.0),
     ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| set_torsional_friction(sc, 0.01)),
@@ -821,6 +821,8 @@ pub const ABLATIONS: [Change; 10] = [
         },
     ),
     ("table-4.4", "wrists' target fixed", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.wrist_level_rate = 0.0),
+    ("table-4.6", "default", cell(7.0, 0.3, [Q, 0.0, 0.0], 0.0, 4.0, true), |_| {}),
+    ("table-4.6", "grasp line kept level", cell(7.0, 0.3, [Q, 0.0, 0.0], 0.0, 4.0, true), |sc| sc.controller.force_closure.pitch_level_rate = 0.0),
     // 15 kg: at the tool pitch the limit-aware timing chooses, an 11 kg parcel no longer slides.
     ("table-4.3-extended", "default", cell(15.0, 0.2, C0, 0.0, 2.0, false), |_| {}),
     ("table-4.3-extended", "slip loop off", cell(15.0, 0.2, C0, 0.0, 2.0, false), |sc| sc.controller.force_closure.slip_onset = f64::MAX),

@@ -252,6 +252,22 @@ fn analysis_markdown(f: &Findings) -> String {
             outcome(&d.result),
         );
     }
+    if let (Some(d), Some(level)) = (by("table-4.6", "default"), by("table-4.6", "grasp line kept level")) {
+        md += &format!(
+            "- *The fingertips level the parcel (table 4.6).* Each arm's model carries half the estimated payload, but a centre of mass \
+             off-centre along the grasp axis loads the nearer fingertip more ({} kg, CoM {} m: a quarter and three quarters). The \
+             lighter arm lifts its side, the heavier side hangs, and the parcel pitches about the horizontal axis across the grasp; \
+             its low edge meets the floor before the place and stops it short. Feeding each arm its own estimate instead closes a loop \
+             through the parcel's pitch, which ran away on a tall parcel of the `thesis` campaign. New here: the line between \
+             the fingertips' targets tilts about that axis against the measured pitch, β̇ = −k φ with k = \
+             `force_closure.pitch_level_rate` = {} 1/s. Line kept level: {}; levelled (default): {}.\n",
+            d.cell.mass,
+            d.cell.com[0],
+            controller_fmu::control::Params::default().force_closure.pitch_level_rate,
+            outcome(&level.result),
+            outcome(&d.result),
+        );
+    }
     let fc = controller_fmu::control::Params::default();
     if let (Some(d), Some(off)) = (by("table-4.3-extended", "default"), by("table-4.3-extended", "slip loop off")) {
         md += &format!(

@@ -36,9 +36,11 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         // chooses for the 2 s carry it was 1.022 (84.7 against 82.9 N), and since the wrists level
         // the parcel (issue 15) it is 1.461 (125.6 against 86.0 N): rapier's peak is one step at
         // touch-down, the end of the carry's descent (78 N on either side; the same step read
-        // 84.7 N with the wrists' target fixed). Each pinned within ±0.05.
+        // 84.7 N with the wrists' target fixed); since the fingertips level the parcel's pitch
+        // 1.520 (128.1 against 84.3 N), the same one step at touch-down (t = 6.2375 s, 0.16 s
+        // before the carry's end; 78 N on either side). Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
-        let measured = if row.case.group == "fig-4.2" { 1.461 } else { 0.985 };
+        let measured = if row.case.group == "fig-4.2" { 1.520 } else { 0.985 };
         assert!(
             (ratio - measured).abs() < 0.05,
             "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",

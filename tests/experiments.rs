@@ -285,17 +285,23 @@ fn the_first_failing_masses_are_21_and_22_kg() {
 #[test]
 fn the_robustness_grids_succeed_in_every_cell() {
     // Tables 4.3, 4.4 and 4.5 succeed in every cell (18/18, 18/18, 8/8) with either form of
-    // eq. 3.4 (4.6's 3/3 is checked by the killed-run test above), the limits only reported.
+    // eq. 3.4 by the thesis's criterion (4.6's 3/3 is checked by the killed-run test above).
     // Table 4.4's ±y centres of mass slipped or missed in four cells after issue 13's steeper
     // tool pitch, until the squeeze was capped at what the arms' torques can push (issue 15).
+    // With eq. 3.4's physics form every cell of 4.3–4.6 also passes the cell's criterion, which
+    // stops a joint past its datasheet velocity (issue 13): table 4.6's 7 kg parcel heavier
+    // on one fingertip needed the levelled grasp line, 4.5's x = 0.2 m cells the retreat's margin.
     let out = temp_dir("grids");
     let opts = GridOptions { out: &out, jobs: 2, resume: false };
-    for (name, cells) in [("t43", &ex::TABLE_4_3[..]), ("t44", &ex::TABLE_4_4[..]), ("t45", &ex::TABLE_4_5[..])] {
+    for (name, cells) in [("t43", &ex::TABLE_4_3[..]), ("t44", &ex::TABLE_4_4[..]), ("t45", &ex::TABLE_4_5[..]), ("t46", &ex::TABLE_4_6[..])] {
         let r = ex::run_grid(name, cells, &Variant::GRID, &opts).unwrap();
         let mut failed: Vec<_> =
             r.iter().filter(|r| !r.verdicts.thesis.success).map(|r| (r.index, r.variant.eq34, r.verdicts.thesis.failure().map(str::to_string))).collect();
         failed.sort_by_key(|f| (f.0, f.1 == Eq34Form::Thesis));
         assert_eq!(failed, vec![], "{name}");
+        let cell_failed: Vec<_> =
+            r.iter().filter(|r| r.variant.eq34 == Eq34Form::Physics && !r.verdicts.cell.success).map(|r| (r.index, r.verdicts.cell.failure().map(str::to_string))).collect();
+        assert_eq!(cell_failed, vec![], "{name}, the cell's criterion");
         assert_eq!(r.len(), 2 * cells.len());
     }
     std::fs::remove_dir_all(&out).unwrap();

@@ -59,7 +59,7 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// axis in +y turns 4.7° between the fingertips at lift-off, before the squeeze has grown to the
 /// moment. With the tools' orientation target fixed, the wrists' servo fought the spin loop's
 /// moment, so the parcel stayed turned (6.1°), its low edge touched the floor in the carry's
-/// descent and the wrists, loaded with that moment, whipped (arm 2 A7 at 1.08× its limit,
+/// descent and the wrists, loaded with that moment, whipped (A7 past its limit,
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
@@ -77,5 +77,32 @@ fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_l
     assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
     let fixed = run(0.0);
     assert_eq!(fixed.failure.as_deref(), Some("velocity_limit"), "{:?}", fixed.failure_detail);
-    assert_eq!(fixed.velocity_stop.map(|v| (v.arm, v.joint)), Some((2, "A7".into())));
+    // A wrist whips: arm 2's A7 before the grasp line was levelled, arm 1's since.
+    assert_eq!(fixed.velocity_stop.map(|v| v.joint), Some("A7".into()));
+}
+
+/// The fingertips level the parcel. Table 4.6's 7 kg parcel with its CoM 0.075 m along the
+/// grasp axis loads arm 2's fingertip three times as much as arm 1's, while each arm's model
+/// carries half the payload: arm 1 lifted its side, the parcel pitched 3° (heavier side down),
+/// its low edge met the floor 6 mm before the carry's end and it stayed 8.4 mm short of the place,
+/// 11.9 mm off in all (`missed_target`). Now the line between the fingertips' targets tilts
+/// against the measured pitch (`pitch_level_rate`).
+#[test]
+fn a_parcel_heavier_at_one_fingertip_is_levelled_and_placed() {
+    use parcel_lift::experiments::{Cell, Variant, cell_scenario};
+    use parcel_lift::limits::LimitMode;
+    let c = Cell { mass: 7.0, size: 0.3, com: [0.075, 0.0, 0.0], start_x: 0.0, duration: 4.0, thesis_success: true };
+    let run = |pitch_level_rate: f64| {
+        let mut sc = cell_scenario(&c, &Variant::GRID[0]);
+        sc.limits = LimitMode::Enforce;
+        sc.controller.force_closure.pitch_level_rate = pitch_level_rate;
+        run_scenario(&sc.consistent()).expect("runs").summary
+    };
+    let s = run(1.0);
+    assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
+    // Measured 1.8 mm from the place.
+    assert!(s.final_position_error_m < 0.004, "{}", s.final_position_error_m);
+    let level = run(0.0);
+    assert_eq!(level.failure.as_deref(), Some("missed_target"), "{:?}", level.failure_detail);
+    assert!(level.placement.error_m[1] < -0.006, "short of the place in y: {:?}", level.placement.error_m);
 }

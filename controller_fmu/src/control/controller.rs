@@ -283,7 +283,7 @@ impl Controller {
             let torques = if s.supervisor.phase == Phase::Failed {
                 Ok(hold_torques(p, eval))
             } else {
-                let contact = Contact { push: squeeze.push[arm], measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn };
+                let contact = Contact { push: squeeze.push[arm], measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn, grasp_tilt: s.grip.grasp_tilt };
                 let at = PhaseTime { phase, since, duration: timeline.duration(phase) };
                 match arm_target(plan, arm, &s.segments[arm], at, &reference, &contact, &eval.pose) {
                     None => {

@@ -55,6 +55,10 @@ pub struct ForceClosureParams {
     /// parcel's turn (1/s), so that the wrists level a parcel that turned between the
     /// fingertips; 0 keeps the target fixed, as does the spin loop off. See [`GripState::wrist_turn`](super::grip::GripState).
     pub wrist_level_rate: f64,
+    /// Rate at which the line between the fingertips' targets tilts about the horizontal axis
+    /// across it (world y) against the parcel's pitch (1/s): the fingertips level a parcel whose
+    /// heavier side hangs; 0 keeps the line level. See [`GripState::grasp_tilt`](super::grip::GripState).
+    pub pitch_level_rate: f64,
     /// Upper bound of the internal force that the torsional requirement or slip may demand (N);
     /// the fingertips each push half of it.
     pub max_internal_force: f64,
@@ -79,6 +83,7 @@ impl Default for ForceClosureParams {
             mu_torsion: 0.02,
             spin_bandwidth: 10.0,
             wrist_level_rate: 5.0,
+            pitch_level_rate: 1.0,
             max_internal_force: 600.0,
             slip_onset: 0.006,
             slip_speed: 0.03,

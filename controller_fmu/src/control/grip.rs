@@ -34,6 +34,12 @@ pub struct GripState {
     /// lift-off, where a fixed target would hold it turned against the spin loop. Integrated,
     /// so the vision sensor's noise on θ does not reach the wrists.
     pub wrist_turn: f64,
+    /// The tilt of the line between the fingertips' targets about world y (rad), `β̇ = −k φ`
+    /// with φ the parcel's pitch about y since lift-off and k = `pitch_level_rate`. Each arm
+    /// gets half the payload's weight in its model, but a centre of mass off-centre along the
+    /// grasp axis loads the nearer fingertip more: the other arm lifts its side, the heavier side
+    /// hangs and its low edge meets the floor before the place. Tilting the line back levels it.
+    pub grasp_tilt: f64,
 }
 
 /// What the grip loops need to know of the parcel they hold.
@@ -80,7 +86,9 @@ impl GripState {
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         let wrist_turn = self.wrist_turn - level_rate * spin * h;
-        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, wrist_turn, ..*self };
+        let pitch = twist_angle(&self.reference, &inputs.parcel_quat, 2);
+        let grasp_tilt = self.grasp_tilt - fc.pitch_level_rate * pitch * h;
+        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
         moment
     }
 }
@@ -95,12 +103,18 @@ fn parcel_minus_tips(parcel_position: &[f64; 3], tips: &[Vector3<f64>; 2]) -> [f
 /// `now` (unit quaternions `[w, x, y, z]`): the twist angle of `now · reference⁻¹` about x, in
 /// (−π, π].
 pub fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
+    twist_angle(reference, now, 1)
+}
+
+/// The twist angle about world axis `k` (quaternion component: 1 x, 2 y, 3 z) of
+/// `now · reference⁻¹`, in (−π, π].
+fn twist_angle(reference: &[f64; 4], now: &[f64; 4], k: usize) -> f64 {
     let [w1, x1, y1, z1] = *now;
     let [w0, x0, y0, z0] = *reference;
-    // now ⊗ conj(reference): the scalar part and the x part of the product.
+    // now ⊗ conj(reference): the scalar part and the vector part of the product.
     let w = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0;
-    let x = -w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0;
-    let angle = 2.0 * x.atan2(w);
+    let v = [-w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0, -w1 * y0 + y1 * w0 - z1 * x0 + x1 * z0, -w1 * z0 + z1 * w0 - x1 * y0 + y1 * x0];
+    let angle = 2.0 * v[k - 1].atan2(w);
     if angle > std::f64::consts::PI {
         angle - 2.0 * std::f64::consts::PI
     } else if angle <= -std::f64::consts::PI {
@@ -125,6 +139,27 @@ mod tests {
         let yaw = [(0.2f64).cos(), 0.0, 0.0, (0.2f64).sin()];
         assert!(spin_about_x(&[1.0, 0.0, 0.0, 0.0], &yaw).abs() < 1e-12);
         assert!((spin_about_x(&about_x(-3.0), &about_x(3.0)) - (6.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+    }
+
+    /// The pitch about y is measured apart from the spin about x, and the grasp line tilts
+    /// against it: a parcel whose +x side hangs (a positive turn about y) tilts the line
+    /// negatively, which lowers arm 1's side (−x) and raises arm 2's.
+    #[test]
+    fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
+        let fc = ForceClosureParams::default();
+        let size = [0.3; 3];
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size };
+        let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
+        let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
+        let mut grip = GripState::at_lift_off(&inputs, &tips);
+        let pitch = 0.05f64;
+        inputs.parcel_quat = [(0.5 * pitch).cos(), 0.0, (0.5 * pitch).sin(), 0.0];
+        assert!((twist_angle(&grip.reference, &inputs.parcel_quat, 2) - pitch).abs() < 1e-12);
+        assert!(spin_about_x(&grip.reference, &inputs.parcel_quat).abs() < 1e-12, "no spin about x");
+        let h = 1.0 / 240.0;
+        grip.update(&held, &inputs, 0.0, 150.0, h);
+        assert!((grip.grasp_tilt + fc.pitch_level_rate * pitch * h).abs() < 1e-15, "{}", grip.grasp_tilt);
+        assert_eq!(grip.wrist_turn, 0.0, "the wrists do not answer a pitch");
     }
 
     /// A parcel turned by 0.1 rad and sliding down 1 cm between two fingertips pushing 100 N

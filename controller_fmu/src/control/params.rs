@@ -128,6 +128,7 @@ impl Params {
             ("force_closure.mu_torsion", &[fc.mu_torsion], Bound::Positive),
             ("force_closure.spin_bandwidth", &[fc.spin_bandwidth], Bound::NonNegative),
             ("force_closure.wrist_level_rate", &[fc.wrist_level_rate], Bound::NonNegative),
+            ("force_closure.pitch_level_rate", &[fc.pitch_level_rate], Bound::NonNegative),
             ("force_closure.max_internal_force", &[fc.max_internal_force], Bound::NonNegative),
             ("force_closure.slip_onset", &[fc.slip_onset], Bound::NonNegative),
             ("force_closure.slip_speed", &[fc.slip_speed], Bound::NonNegative),

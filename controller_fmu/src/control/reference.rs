@@ -80,6 +80,9 @@ pub struct Contact {
     /// The turn of the tool's orientation target about the grasp axis (rad, world x) that
     /// levels the parcel, [`GripState::wrist_turn`](super::grip::GripState).
     pub wrist_turn: f64,
+    /// The tilt of the line between the fingertips about world y that levels the parcel's
+    /// pitch (rad), [`GripState::grasp_tilt`](super::grip::GripState).
+    pub grasp_tilt: f64,
 }
 
 /// A phase, the time since it began and its duration (s).
@@ -115,9 +118,11 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             let push = plan.push[arm];
             // The nominal fingertip centre: the parcel reference, offset to its face.
             let half = 0.5 * p.parcel_size[0] + p.fingertip_radius;
+            // The fingertip turned with the grasp line by the levelling tilt about y (small angle).
+            let tilt = Vector3::y().cross(&(-push * half)) * contact.grasp_tilt;
             let (mut position, mut velocity, mut acceleration) = match phase {
                 Phase::Carry => (
-                    Vector3::from(reference.position) - push * half + segment.carry_offset,
+                    Vector3::from(reference.position) - push * half + segment.carry_offset + tilt,
                     Vector3::from(reference.velocity),
                     Vector3::from(reference.acceleration),
                 ),
@@ -126,7 +131,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                 Phase::Release => {
                     let (s, ds, dds) = quintic_time_scaling(since, 0.5 * duration);
                     let down = -Vector3::z() * segment.set_down;
-                    (Vector3::from(reference.position) - push * half + segment.carry_offset + down * s, down * ds, down * dds)
+                    (Vector3::from(reference.position) - push * half + segment.carry_offset + tilt + down * s, down * ds, down * dds)
                 }
                 _ => (se3::translation(&segment.start), Vector3::zeros(), Vector3::zeros()),
             };
@@ -227,7 +232,7 @@ mod tests {
         segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
-        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0 };
+        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0 };
         let at = |phase| PhaseTime { phase, since: 1.0, duration: 2.0 };
         let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &contact, &pose).unwrap();
         let p = se3::translation(&t.pose);
@@ -236,6 +241,12 @@ mod tests {
         assert_eq!(se3::rotation(&t.pose), segment.carry_rotation);
         assert_eq!((t.force, t.measured_force, t.push_direction), (70.0, 65.0, Some(Vector3::x())));
         assert!(arm_target(&plan, 0, &segment, at(Phase::PreGrasp), &reference, &contact, &pose).is_none());
+        // A grasp line tilted by β about y lowers arm 1's fingertip (at −x) by its distance from
+        // the parcel's centre times β.
+        let tilted = Contact { grasp_tilt: -0.02, ..contact };
+        let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &tilted, &pose).unwrap();
+        let half = 0.5 * plan.params.parcel_size[0] + plan.params.fingertip_radius;
+        assert!((se3::translation(&t.pose).z - (0.3 - 0.02 * half)).abs() < 1e-12, "{}", se3::translation(&t.pose).z);
     }
 
     /// The release starts where the carry's target ended, lowers the parcel by the gap the

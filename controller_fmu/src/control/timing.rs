@@ -124,6 +124,11 @@ impl JointBounds {
             torque: std::array::from_fn(|j| limits.torque_fraction * l.effort[j]),
         }
     }
+
+    /// These bounds with only `share` of the velocity bound.
+    pub fn with_velocity_share(&self, share: f64) -> Self {
+        Self { velocity: self.velocity.map(|v| share * v), ..*self }
+    }
 }
 
 /// One point of a joint path and what the dynamics need there, per unit of the path
