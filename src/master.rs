@@ -19,6 +19,12 @@ pub trait ControllerBackend {
     /// # Errors
     /// When the backend refuses the step (the FMU's error status).
     fn step(&mut self, inputs: &Inputs, h: f64, outputs: &mut Outputs) -> Result<()>;
+
+    /// The controller this backend steps, if it runs in-process: the episode's timing is read
+    /// from its plan instead of planning again (the plan is 8 % of an episode's work).
+    fn controller(&self) -> Option<&Controller> {
+        None
+    }
 }
 
 /// The controller linked in-process.
@@ -28,6 +34,10 @@ impl ControllerBackend for NativeBackend {
     fn step(&mut self, inputs: &Inputs, h: f64, outputs: &mut Outputs) -> Result<()> {
         self.0.step(inputs, h, outputs);
         Ok(())
+    }
+
+    fn controller(&self) -> Option<&Controller> {
+        Some(&self.0)
     }
 }
 
@@ -99,10 +109,15 @@ impl Scenario {
     /// the controller itself runs at its first step), and the durations asked for. `None` when
     /// the controller refuses its parameters.
     pub fn planned_timing(&self) -> Option<PlannedTiming> {
-        let controller = Controller::new(self.controller).ok()?;
+        Controller::new(self.controller).ok().map(|c| self.timing_of(&c))
+    }
+
+    /// [`planned_timing`](Self::planned_timing) as `controller`, built with this scenario's
+    /// parameters, times it.
+    fn timing_of(&self, controller: &Controller) -> PlannedTiming {
         let (_, timeline) = controller.planned_timeline(&self.scene.arm_start_q);
         let durations = controller.planned_durations(&self.scene.arm_start_q);
-        Some(PlannedTiming { timeline, durations, requested: controller.requested_durations() })
+        PlannedTiming { timeline, durations, requested: controller.requested_durations() }
     }
 
     /// Total simulated time of the episode (s): the controller's timeline and the settle time.
@@ -287,7 +302,10 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     // The wall time of the loop alone: the scene's compilation at reset is not stepping.
     let wall = Instant::now();
     let h = scenario.controller.control_step;
-    let planned = scenario.planned_timing();
+    let planned = match backend.controller() {
+        Some(c) if *c.params() == scenario.controller => Some(scenario.timing_of(c)),
+        _ => scenario.planned_timing(),
+    };
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();

@@ -171,11 +171,33 @@ pub fn constraint_body(rotation: &nalgebra::Matrix3<f64>, push_direction: &Vecto
     Vector6::new(0.0, 0.0, 0.0, d_body.x, d_body.y, d_body.z)
 }
 
-/// `P = I − Aᵀ (A Λ⁻¹ Aᵀ)⁻¹ A Λ⁻¹` for a single constraint row `a` (eq. 3.28).
+/// `P = I − Aᵀ (A Λ⁻¹ Aᵀ)⁻¹ A Λ⁻¹` for a single constraint row `a` (eq. 3.28), kept as its
+/// rank-one parts: `P = I − a bᵀ` with `b = Λ⁻¹ Aᵀ / (A Λ⁻¹ Aᵀ)`.
+pub struct MotionProjection {
+    a: Vector6<f64>,
+    b: Vector6<f64>,
+}
+
+impl MotionProjection {
+    pub fn new(a: &Vector6<f64>, lambda_inv: &Matrix6<f64>) -> Self {
+        let li_at = lambda_inv * a; // Λ⁻¹ Aᵀ (Λ⁻¹ is symmetric)
+        Self { a: *a, b: li_at / a.dot(&li_at) }
+    }
+
+    /// `P w`, without forming P.
+    pub fn apply(&self, w: &Vector6<f64>) -> Vector6<f64> {
+        w - self.a * self.b.dot(w)
+    }
+
+    /// P itself.
+    pub fn matrix(&self) -> Matrix6<f64> {
+        Matrix6::identity() - self.a * self.b.transpose()
+    }
+}
+
+/// P of eq. 3.28 as a matrix, see [`MotionProjection`].
 pub fn motion_projection(a: &Vector6<f64>, lambda_inv: &Matrix6<f64>) -> Matrix6<f64> {
-    let li_at = lambda_inv * a; // Λ⁻¹ Aᵀ (Λ⁻¹ is symmetric)
-    let denom = a.dot(&li_at);
-    Matrix6::identity() - (a * li_at.transpose()) / denom
+    MotionProjection::new(a, lambda_inv).matrix()
 }
 
 /// One step of the hybrid force/position controller for one arm (eqs. 3.29–3.31), with
@@ -198,16 +220,19 @@ pub fn hybrid_torques<const N: usize>(
 ) -> Result<HybridTorques<N>, HybridError> {
     let jb = &arm.jacobian_body;
     let chol = mass_factor;
-    let m_inv_jt: SMatrix<f64, N, 6> = chol.solve(&jb.transpose());
-    let lambda_inv: Matrix6<f64> = jb * m_inv_jt;
-    let lambda = FixedCholesky::new(&lambda_inv).ok_or(HybridError::Singular)?.inverse();
+    // Λ⁻¹ = J_b M⁻¹ J_bᵀ = Yᵀ Y with Y = L⁻¹ J_bᵀ (M = L Lᵀ): half the substitutions of M⁻¹ J_bᵀ.
+    let y: SMatrix<f64, N, 6> = chol.solve_lower(&jb.transpose());
+    let lambda_inv: Matrix6<f64> = y.transpose() * y;
+    // Λ is only ever applied to vectors: solves with the factor of Λ⁻¹, never its inverse.
+    let lambda = FixedCholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
 
     // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
     let t_bd = se3::trans_inv(&arm.pose) * target.pose;
     let pose_error = se3::log_se3(&t_bd);
     let twist = jb * arm.joint_velocity;
-    let twist_error = se3::adjoint(&t_bd) * target.twist - twist;
-    let twist_rate = se3::adjoint(&t_bd) * target.twist_rate;
+    let ad_bd = se3::adjoint(&t_bd);
+    let twist_error = ad_bd * target.twist - twist;
+    let twist_rate = ad_bd * target.twist_rate;
 
     let rotation = se3::rotation(&arm.pose);
     let a = target.push_direction.map(|d| constraint_body(&rotation, &d));
@@ -223,21 +248,20 @@ pub fn hybrid_torques<const N: usize>(
     let kp = Vector6::from(gains.kp);
     let ki = Vector6::from(gains.ki);
     let kd = Vector6::from(gains.kd);
-    let motion_ff = lambda * twist_rate;
-    let motion_fb = lambda
-        * (kp.component_mul(&pose_error) + ki.component_mul(&state.pose_integral) + kd.component_mul(&twist_error));
+    let motion_ff = lambda.solve(&twist_rate);
+    let motion_fb = lambda.solve(&(kp.component_mul(&pose_error) + ki.component_mul(&state.pose_integral) + kd.component_mul(&twist_error)));
 
     let (wrench_ff, wrench_fb) = match &a {
         None => (motion_ff, motion_fb),
         Some(a) => {
-            let p = motion_projection(a, &lambda_inv);
+            let p = MotionProjection::new(a, &lambda_inv);
             let force_error = target.force - target.measured_force;
             let flim = gains.force_integral_limit;
             state.force_integral = (state.force_integral + force_error * h).clamp(-flim, flim);
             let push_speed = a.dot(&twist);
             let f_fb = gains.kfp * force_error + gains.kfi * state.force_integral - gains.force_damping * push_speed;
             // (I − P) F = F for F along Aᵀ, so the force part needs no projection.
-            (p * motion_ff + a * target.force, p * motion_fb + a * f_fb)
+            (p.apply(&motion_ff) + a * target.force, p.apply(&motion_fb) + a * f_fb)
         }
     };
 
@@ -247,8 +271,8 @@ pub fn hybrid_torques<const N: usize>(
     let mut total = feedforward + feedback;
     if let Some(tau0) = posture {
         // Dynamically consistent null-space projection: (I − J_bᵀ J̄ᵀ) τ0, J̄ = M⁻¹ J_bᵀ Λ.
-        let jbar = m_inv_jt * lambda;
-        total += tau0 - jt * (jbar.transpose() * tau0);
+        let m_inv_jt = chol.solve_lower_transpose(&y);
+        total += tau0 - jt * lambda.solve(&(m_inv_jt.transpose() * tau0));
     }
     Ok(HybridTorques { total, feedforward, feedback, pose_error })
 }

@@ -138,6 +138,26 @@ impl<const N: usize> FixedCholesky<N> {
         SMatrix::from_data(nalgebra::ArrayStorage(x))
     }
 
+    /// `L⁻¹ B`, the forward substitution alone: with `Y = L⁻¹ Jᵀ`, `J A⁻¹ Jᵀ = Yᵀ Y`.
+    #[inline]
+    pub fn solve_lower<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let mut x = b.data.0;
+        for column in &mut x {
+            self.forward_column(column);
+        }
+        SMatrix::from_data(nalgebra::ArrayStorage(x))
+    }
+
+    /// `L⁻ᵀ Y`, the back substitution alone: `A⁻¹ B = L⁻ᵀ (L⁻¹ B)`.
+    #[inline]
+    pub fn solve_lower_transpose<const C: usize>(&self, y: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+        let mut x = y.data.0;
+        for column in &mut x {
+            self.back_column(column);
+        }
+        SMatrix::from_data(nalgebra::ArrayStorage(x))
+    }
+
     /// `A⁻¹` (`nalgebra::Cholesky::inverse`: the solve of the identity).
     #[inline]
     pub fn inverse(&self) -> SMatrix<f64, N, N> {
@@ -148,6 +168,13 @@ impl<const N: usize> FixedCholesky<N> {
     /// `ad_solve_lower_triangular_unchecked_mut`.
     #[inline]
     fn solve_column(&self, b: &mut [f64; N]) {
+        self.forward_column(b);
+        self.back_column(b);
+    }
+
+    /// `L⁻¹ b` in place.
+    #[inline]
+    fn forward_column(&self, b: &mut [f64; N]) {
         let l = &self.l;
         for i in 0..N {
             let coeff = b[i] / l[i][i];
@@ -156,6 +183,12 @@ impl<const N: usize> FixedCholesky<N> {
                 b[k] += -coeff * l[i][k];
             }
         }
+    }
+
+    /// `L⁻ᵀ b` in place.
+    #[inline]
+    fn back_column(&self, b: &mut [f64; N]) {
+        let l = &self.l;
         for i in (0..N).rev() {
             let mut dot = 0.0;
             for k in i + 1..N {
@@ -232,6 +265,8 @@ mod tests {
                 let v = SMatrix::<f64, N, 1>::from_fn(|_, _| rng.random_range(-1.0..1.0));
                 assert_eq!(bits(ours.solve(&v).as_slice()), bits(theirs.solve(&v).as_slice()));
                 assert_eq!(bits(ours.inverse().as_slice()), bits(theirs.inverse().as_slice()));
+                // The two halves of the solve, one after the other, are the solve.
+                assert_eq!(bits(ours.solve_lower_transpose(&ours.solve_lower(&rhs)).as_slice()), bits(ours.solve(&rhs).as_slice()));
             }
             let mut bad = SMatrix::<f64, N, N>::identity();
             for x in [-1.0, 0.0, -0.0, f64::NAN] {
