@@ -251,6 +251,36 @@ pub fn worst(rows: &[Row], n: usize) -> Vec<&Row> {
 
 /// The report's Markdown body for one campaign (headed at level `h`), with its figures at
 /// `figures` (relative paths as written into the Markdown).
+/// The `q`-quantile of `xs` (sorted in place; nearest rank).
+fn quantile(xs: &mut [f64], q: f64) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[((q * xs.len() as f64).ceil() as usize).clamp(1, xs.len()) - 1]
+}
+
+/// How well the successes were placed and weighed: quantiles of the final placement error and
+/// of the mass estimate's relative error |m̂/m − 1| (issue 15's target: median ≤ 1 %).
+fn successes_measured(rows: &[Row]) -> String {
+    let ok: Vec<&Row> = rows.iter().filter(|r| r.outcome.success).collect();
+    if ok.is_empty() {
+        return String::new();
+    }
+    let mut placed: Vec<f64> = ok.iter().map(|r| 1e3 * r.outcome.final_position_error_m).collect();
+    let mut weighed: Vec<f64> = ok.iter().map(|r| 100.0 * (r.outcome.mass_estimate_kg / r.draw.mass_kg - 1.0).abs()).collect();
+    let q = |xs: &mut [f64]| [0.5, 0.9, 0.99].map(|p| quantile(xs, p));
+    let (p, w) = (q(&mut placed), q(&mut weighed));
+    format!(
+        "Over the {} successes: placed {:.2} mm from the place at the median, {:.2} mm at the 90th percentile, {:.2} mm at the 99th; \
+         the mass estimate's error |m̂/m − 1| {:.2} % at the median, {:.2} % at the 90th percentile, {:.2} % at the 99th.\n\n",
+        ok.len(),
+        p[0],
+        p[1],
+        p[2],
+        w[0],
+        w[1],
+        w[2]
+    )
+}
+
 pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64, h: &str, figures: [&str; 2]) -> String {
     let mut md = String::new();
     let _ = writeln!(md, "{h} Envelope `{}`: {} episodes, seed {seed}\n", envelope.name, s.count);
@@ -280,6 +310,7 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
         s.count,
         pct(s.velocity_limit_exceeded as f64 / s.count.max(1) as f64),
     );
+    md += &successes_measured(rows);
     if !s.not_applied.is_empty() {
         let _ = writeln!(md, "**Not yet applied by the episode runner** (drawn and recorded, but the episodes ran without them):\n");
         for n in &s.not_applied {
@@ -383,4 +414,15 @@ pub fn write_report(dir: &Path, rows: &[Row], s: &CampaignSummary, envelope: &En
     );
     md += &section(rows, s, envelope, seed, "##", ["figures/outcomes.png", "figures/margins.png"]);
     fs::write(dir.join("report.md"), md).with_context(|| format!("cannot write {}", dir.join("report.md").display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    #[test]
+    fn quantiles_are_nearest_ranks() {
+        let mut xs = [5.0, 1.0, 4.0, 2.0, 3.0];
+        assert_eq!([0.0, 0.2, 0.5, 0.9, 1.0].map(|q| quantile(&mut xs, q)), [1.0, 1.0, 3.0, 5.0, 5.0]);
+    }
 }
