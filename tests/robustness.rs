@@ -85,8 +85,8 @@ fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_l
 /// grasp axis loads arm 2's fingertip three times as much as arm 1's, while each arm's model
 /// carries half the payload: arm 1 lifted its side, the parcel pitched 3° (heavier side down),
 /// its low edge met the floor 6 mm before the carry's end and it stayed 8.4 mm short of the place,
-/// 11.9 mm off in all (`missed_target`). Now the line between the fingertips' targets tilts
-/// against the measured pitch (`pitch_level_rate`).
+/// 11.9 mm off in all (`missed_target`, at the tool pitch of that time). Now the line between
+/// the fingertips' targets tilts against the measured pitch (`pitch_level_rate`).
 #[test]
 fn a_parcel_heavier_at_one_fingertip_is_levelled_and_placed() {
     use parcel_lift::experiments::{Cell, Variant, cell_scenario};
@@ -100,9 +100,29 @@ fn a_parcel_heavier_at_one_fingertip_is_levelled_and_placed() {
     };
     let s = run(1.0);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
-    // Measured 1.8 mm from the place.
+    // Measured 3.0 mm from the place (1.8 mm at the tool pitch chosen before the timing
+    // weighed the wrist's conditioning).
     assert!(s.final_position_error_m < 0.004, "{}", s.final_position_error_m);
+    // Kept level it still lands short in y: 6.0 mm (6.5 mm in all) at this pitch, 8.4 mm
+    // (11.9 mm, `missed_target`) at the one before.
     let level = run(0.0);
-    assert_eq!(level.failure.as_deref(), Some("missed_target"), "{:?}", level.failure_detail);
-    assert!(level.placement.error_m[1] < -0.006, "short of the place in y: {:?}", level.placement.error_m);
+    assert!(level.placement.error_m[1] < -0.005, "short of the place in y: {:?}", level.placement.error_m);
+    assert!(level.final_position_error_m > 2.0 * s.final_position_error_m, "{} vs {}", level.final_position_error_m, s.final_position_error_m);
+}
+
+/// The wrist's conditioning in the timing. Toward the wrist singularity a few mrad of
+/// tracking error turn into A5 and A7 counter-rotating faster than the plan: these parcels
+/// stopped mid-carry on A5 at 1.004× (episode 100) and 1.007× (episode 111) their datasheet
+/// speed, on paths timed at 95 %. Now a path point is timed for σ/σ₀ of the velocity bound
+/// below σ₀ = 0.2 (`timing::velocity_share`), and the pitch choice moves off those paths.
+#[test]
+fn parcels_carried_near_the_wrist_singularity_stay_inside_the_limits() {
+    assert_eq!(controller_fmu::control::timing::velocity_share(0.1), 0.5);
+    assert_eq!(controller_fmu::control::timing::velocity_share(0.3), 1.0);
+    // 6.57 kg, CoM 0.029 m off in z; 6.47 kg, CoM 0.063 m off in y.
+    for (index, mass, com) in [(100, 6.566, [0.0, 0.0, 0.029]), (111, 6.475, [0.0, 0.063, 0.0])] {
+        let s = thesis_episode(index, mass, com);
+        assert!(s.velocity_stop.is_none(), "episode {index} stopped: {:?}", s.velocity_stop);
+        assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+    }
 }

@@ -22,6 +22,7 @@
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
+use super::arm_eval::sigma_min;
 use super::estimator::payload_regressor;
 use super::force_closure::{Eq34Form, STANDARD_GRAVITY};
 use super::params::{ParamError, Params};
@@ -142,6 +143,24 @@ pub struct PathPoint {
     pub m_dq: SVector<f64, 7>,
     pub m_ddq_c: SVector<f64, 7>,
     pub static_torque: SVector<f64, 7>,
+    /// The share of the velocity bound the point is timed for, [`velocity_share`].
+    pub velocity_share: f64,
+}
+
+/// Below this smallest singular value of the chain's Jacobian a path point is timed for less
+/// than the whole velocity bound.
+pub const WELL_CONDITIONED_SIGMA: f64 = 0.2;
+
+/// The share of the velocity bound a path point at a Jacobian's smallest singular value
+/// `sigma` is timed for: `σ/σ₀` below [`WELL_CONDITIONED_SIGMA`] σ₀, at least ½. A joint rate
+/// error is a task-space error times J⁻¹, whose gain is 1/σ: toward the wrist singularity (A5
+/// and A7 counter-rotating) the arm leaves its planned path by a few mrad and A5 ran 10 %
+/// faster than planned (`thesis` episode 93 at seed 1, σ = 0.08: 2.35 rad/s against a plan at
+/// 94 % of its 2.27 rad/s limit; episode 100 stopped at σ = 0.19). Measured over 400 `thesis`
+/// episodes (seed 1): velocity stops 10 → 8 with σ₀ = 0.1, → 4 with 0.2; the median cycle time
+/// 8.74 → 8.72 s, as the choice of the tool's pitch moves off the near-singular paths.
+pub fn velocity_share(sigma: f64) -> f64 {
+    (sigma / WELL_CONDITIONED_SIGMA).clamp(0.5, 1.0)
 }
 
 impl PathPoint {
@@ -154,6 +173,7 @@ impl PathPoint {
             m_dq: l(&a.m_dq, &b.m_dq),
             m_ddq_c: l(&a.m_ddq_c, &b.m_ddq_c),
             static_torque: l(&a.static_torque, &b.static_torque),
+            velocity_share: a.velocity_share * (1.0 - w) + b.velocity_share * w,
         }
     }
 }
@@ -229,6 +249,14 @@ fn joint_rate(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>, twist: &Vector6<f
     }
 }
 
+/// The smallest singular value of the Jacobian of `chain`'s joints.
+fn chain_sigma_min(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>) -> f64 {
+    match chain {
+        ChainMode::LockedA3 => sigma_min(&SMatrix::<f64, 6, 6>::from_fn(|r, c| jacobian[(r, LOCKED_A3_DOFS[c])])),
+        ChainMode::Full7 => sigma_min(jacobian),
+    }
+}
+
 /// Sample `path` for arm `model` on a grid of `G` intervals from `seed` (a configuration near
 /// the path's start): positions by inverse kinematics warm-started along the grid, rates and
 /// the dynamics per unit `s` with `load`.
@@ -272,6 +300,7 @@ pub fn sample_joint_path<const G: usize>(
         let kin = state.kinematics();
         point.q = q;
         point.dq = joint_rate(chain, kin.jacobian_body(), &twist).ok_or_else(singular)?;
+        point.velocity_share = velocity_share(chain_sigma_min(chain, kin.jacobian_body()));
     }
     // q'' by central differences of q' (one-sided at the ends).
     let h = 1.0 / n as f64;
@@ -329,7 +358,7 @@ pub fn quintic_min_duration<const G: usize>(points: &[PathPoint; G], bounds: &Jo
         let (s, d1, d2) = quintic_normalised(k as f64 / QUINTIC_SAMPLES as f64);
         let p = point_at(points, s);
         for j in 0..7 {
-            t_min = t_min.max(p.dq[j].abs() * d1 / bounds.velocity[j]);
+            t_min = t_min.max(p.dq[j].abs() * d1 / (bounds.velocity[j] * p.velocity_share));
             t_min = t_min.max(((p.ddq[j] * d1 * d1 + p.dq[j] * d2).abs() / bounds.acceleration[j]).sqrt());
             let headroom = bounds.torque[j] - p.static_torque[j].abs();
             if headroom <= 0.0 {
@@ -526,7 +555,7 @@ pub fn time_optimal_profile(p: &Params, arms: &[[PathPoint; CARRY_GRID + 1]; 2],
             let pt = &pts[k];
             for j in 0..7 {
                 if pt.dq[j].abs() > 1e-9 {
-                    push(0.0, 1.0, (bounds.velocity[j] / pt.dq[j]).powi(2));
+                    push(0.0, 1.0, (bounds.velocity[j] * pt.velocity_share / pt.dq[j]).powi(2));
                 }
                 push(pt.dq[j], pt.ddq[j], bounds.acceleration[j]);
                 push(-pt.dq[j], -pt.ddq[j], bounds.acceleration[j]);
