@@ -249,12 +249,9 @@ pub fn worst(rows: &[Row], n: usize) -> Vec<&Row> {
     v
 }
 
-/// The report's Markdown body for one campaign (headed at level `h`), with its figures at
-/// `figures` (relative paths as written into the Markdown).
-/// The `q`-quantile of `xs` (sorted in place; nearest rank).
-fn quantile(xs: &mut [f64], q: f64) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    xs[((q * xs.len() as f64).ceil() as usize).clamp(1, xs.len()) - 1]
+/// The `q`-quantile of `xs`, sorted ascending (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
 }
 
 /// How well the successes were placed and weighed: quantiles of the final placement error and
@@ -266,7 +263,10 @@ fn successes_measured(rows: &[Row]) -> String {
     }
     let mut placed: Vec<f64> = ok.iter().map(|r| 1e3 * r.outcome.final_position_error_m).collect();
     let mut weighed: Vec<f64> = ok.iter().map(|r| 100.0 * (r.outcome.mass_estimate_kg / r.draw.mass_kg - 1.0).abs()).collect();
-    let q = |xs: &mut [f64]| [0.5, 0.9, 0.99].map(|p| quantile(xs, p));
+    let q = |xs: &mut [f64]| {
+        xs.sort_by(f64::total_cmp);
+        [0.5, 0.9, 0.99].map(|p| quantile(xs, p))
+    };
     let (p, w) = (q(&mut placed), q(&mut weighed));
     format!(
         "Over the {} successes: placed {:.2} mm from the place at the median, {:.2} mm at the 90th percentile, {:.2} mm at the 99th; \
@@ -281,6 +281,8 @@ fn successes_measured(rows: &[Row]) -> String {
     )
 }
 
+/// The report's Markdown body for one campaign (headed at level `h`), with its figures at
+/// `figures` (relative paths as written into the Markdown).
 pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64, h: &str, figures: [&str; 2]) -> String {
     let mut md = String::new();
     let _ = writeln!(md, "{h} Envelope `{}`: {} episodes, seed {seed}\n", envelope.name, s.count);
@@ -422,7 +424,7 @@ mod tests {
 
     #[test]
     fn quantiles_are_nearest_ranks() {
-        let mut xs = [5.0, 1.0, 4.0, 2.0, 3.0];
-        assert_eq!([0.0, 0.2, 0.5, 0.9, 1.0].map(|q| quantile(&mut xs, q)), [1.0, 1.0, 3.0, 5.0, 5.0]);
+        let xs = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!([0.0, 0.2, 0.5, 0.9, 1.0].map(|q| quantile(&xs, q)), [1.0, 1.0, 3.0, 5.0, 5.0]);
     }
 }

@@ -15,6 +15,18 @@ fn thesis_episode(index: u64, mass_kg: f64, com_m: [f64; 3]) -> parcel_lift::mas
     run_scenario(&envelope.scenario(&draw)).expect("runs").summary
 }
 
+/// A 0.3 m cell of the chapter-4 tables (x = 0, physics eq. 3.4, adaptive) of `mass` (kg),
+/// CoM `com` (m) and carry `duration` (s), with the limits enforced and `change` made to the
+/// force closure's parameters: its summary.
+fn table_cell(mass: f64, com: [f64; 3], duration: f64, change: impl Fn(&mut controller_fmu::control::force_closure::ForceClosureParams)) -> parcel_lift::master::Summary {
+    use parcel_lift::experiments::{Cell, Variant, cell_scenario};
+    let c = Cell { mass, size: 0.3, com, start_x: 0.0, duration, thesis_success: true };
+    let mut sc = cell_scenario(&c, &Variant::GRID[0]);
+    sc.limits = parcel_lift::limits::LimitMode::Enforce;
+    change(&mut sc.controller.force_closure);
+    run_scenario(&sc.consistent()).expect("runs").summary
+}
+
 /// The release. A parcel whose CoM is off the grasp axis in y turns the tools about the push
 /// axis in the carry, against the wrists' stiffness, held by torsional friction. Before the
 /// fix the release dropped the payload model and the spin moment at once, reset the
@@ -63,15 +75,7 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
-    use parcel_lift::experiments::{Cell, Variant, cell_scenario};
-    use parcel_lift::limits::LimitMode;
-    let c = Cell { mass: 7.0, size: 0.3, com: [0.0, 0.075, 0.0], start_x: 0.0, duration: 2.0, thesis_success: true };
-    let run = |wrist_level_rate: f64| {
-        let mut sc = cell_scenario(&c, &Variant::GRID[0]);
-        sc.limits = LimitMode::Enforce;
-        sc.controller.force_closure.wrist_level_rate = wrist_level_rate;
-        run_scenario(&sc.consistent()).expect("runs").summary
-    };
+    let run = |rate: f64| table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |fc| fc.wrist_level_rate = rate);
     let s = run(5.0);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
     assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
@@ -89,15 +93,7 @@ fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_l
 /// the fingertips' targets tilts against the measured pitch (`pitch_level_rate`).
 #[test]
 fn a_parcel_heavier_at_one_fingertip_is_levelled_and_placed() {
-    use parcel_lift::experiments::{Cell, Variant, cell_scenario};
-    use parcel_lift::limits::LimitMode;
-    let c = Cell { mass: 7.0, size: 0.3, com: [0.075, 0.0, 0.0], start_x: 0.0, duration: 4.0, thesis_success: true };
-    let run = |pitch_level_rate: f64| {
-        let mut sc = cell_scenario(&c, &Variant::GRID[0]);
-        sc.limits = LimitMode::Enforce;
-        sc.controller.force_closure.pitch_level_rate = pitch_level_rate;
-        run_scenario(&sc.consistent()).expect("runs").summary
-    };
+    let run = |rate: f64| table_cell(7.0, [0.075, 0.0, 0.0], 4.0, |fc| fc.pitch_level_rate = rate);
     let s = run(1.0);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
     // Measured 3.0 mm from the place (1.8 mm at the tool pitch chosen before the timing

@@ -188,8 +188,7 @@ impl Plan {
         let line = StraightLine { start: place, goal: away };
         let points = sample_joint_path::<{ LINE_GRID + 1 }>(model, locked, p.chain, &line, &carry_points[CARRY_GRID].q, &PathLoad::NONE, arm, "trajectory.place", "retreat")?;
         let retreat = quintic_min_duration(&points, &bounds).map_err(torque_error("retreat"))?;
-        let retreat_timed = quintic_min_duration(&points, &bounds.with_velocity_share(RETREAT_VELOCITY_SHARE)).map_err(torque_error("retreat"))?;
-        Ok(ArmPaths { approach, carry, retreat, retreat_timed, carry_points })
+        Ok(ArmPaths { approach, carry, retreat, carry_points })
     }
 
     /// How long an arm's paths take as timed (`fixed`: each phase the longer of asked and
@@ -214,7 +213,7 @@ impl Plan {
         let p = self.params;
         let (sched, traj) = (&p.schedule, &p.trajectory);
         let approach = paths[0].approach.max(paths[1].approach);
-        let retreat = paths[0].retreat_timed.max(paths[1].retreat_timed);
+        let retreat = paths[0].retreat.max(paths[1].retreat);
         let mut carry = paths[0].carry.max(paths[1].carry);
         let friction = friction_acceleration_bound(&p);
         let squeeze_error = || ParamError::Unreachable {
@@ -432,21 +431,11 @@ impl Plan {
     }
 }
 
-/// The share of the velocity bound the retreat is timed for (the choice of the tool's pitch
-/// compares retreats at the whole bound, as the other phases). It is planned from the nominal
-/// place but starts where the release leaves the tool: turned by the wrist's faded deflection
-/// (up to 0.1 rad, some 2 cm at the wrist's centre) and set down. At a folded elbow that ran
-/// A4 5.4 % faster than planned (table 4.5, 5 kg, 0.2 m, x = 0.2 m: 100.1 % of its datasheet).
-pub const RETREAT_VELOCITY_SHARE: f64 = 0.9;
-
 /// One arm's sampled carry and the shortest quintics of its approach, carry and retreat (s).
 struct ArmPaths {
     approach: f64,
     carry: f64,
-    /// The retreat's shortest inside the bounds (which the choice of pitch compares) and with
-    /// [`RETREAT_VELOCITY_SHARE`] of the velocity bound (which times it).
     retreat: f64,
-    retreat_timed: f64,
     carry_points: [PathPoint; CARRY_GRID + 1],
 }
 

@@ -125,11 +125,6 @@ impl JointBounds {
             torque: std::array::from_fn(|j| limits.torque_fraction * l.effort[j]),
         }
     }
-
-    /// These bounds with only `share` of the velocity bound.
-    pub fn with_velocity_share(&self, share: f64) -> Self {
-        Self { velocity: self.velocity.map(|v| share * v), ..*self }
-    }
 }
 
 /// One point of a joint path and what the dynamics need there, per unit of the path
@@ -237,8 +232,7 @@ impl FingertipPath for CarryPath<'_> {
 fn joint_rate(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>, twist: &Vector6<f64>) -> Option<SVector<f64, 7>> {
     match chain {
         ChainMode::LockedA3 => {
-            let j6 = SMatrix::<f64, 6, 6>::from_fn(|r, c| jacobian[(r, LOCKED_A3_DOFS[c])]);
-            let q6 = j6.lu().solve(twist)?;
+            let q6 = locked_a3_columns(jacobian).lu().solve(twist)?;
             let mut q = SVector::<f64, 7>::zeros();
             for (k, &j) in LOCKED_A3_DOFS.iter().enumerate() {
                 q[j] = q6[k];
@@ -249,10 +243,15 @@ fn joint_rate(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>, twist: &Vector6<f
     }
 }
 
+/// The columns of the six joints that move with A3 held.
+fn locked_a3_columns(jacobian: &SMatrix<f64, 6, 7>) -> SMatrix<f64, 6, 6> {
+    SMatrix::from_fn(|r, c| jacobian[(r, LOCKED_A3_DOFS[c])])
+}
+
 /// The smallest singular value of the Jacobian of `chain`'s joints.
 fn chain_sigma_min(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>) -> f64 {
     match chain {
-        ChainMode::LockedA3 => sigma_min(&SMatrix::<f64, 6, 6>::from_fn(|r, c| jacobian[(r, LOCKED_A3_DOFS[c])])),
+        ChainMode::LockedA3 => sigma_min(&locked_a3_columns(jacobian)),
         ChainMode::Full7 => sigma_min(jacobian),
     }
 }
