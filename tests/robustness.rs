@@ -122,3 +122,24 @@ fn parcels_carried_near_the_wrist_singularity_stay_inside_the_limits() {
         assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
     }
 }
+
+/// Reach. A long parcel near one arm puts its face within a forearm of that arm's shoulder:
+/// with the tool in the vertical plane through the base, every pitch folds A4 to its limit
+/// (152 of 2000 episodes were `unreachable` so, faces 0.33–0.40 m off the centre line). Now,
+/// when no pitch reaches in that plane, the plan turns the tool's horizontal part toward the
+/// push (`max_tool_yaw`), which moves the wrist out sideways, with the wrist kept 5 mm off the
+/// face. Episode 2 is arm 2's case (0.336 m long at x = 0.189 m), episode 80 arm 1's (0.390 m
+/// at x = −0.198 m); with `max_tool_yaw = 0` both are refused as before.
+#[test]
+fn long_parcels_by_a_base_are_reached_with_the_tool_turned_toward_the_push() {
+    let envelope = Envelope::load("thesis").expect("built in");
+    for (index, mass, com) in [(2, 7.135, [0.0, 0.0, -0.0187]), (80, 4.932, [0.0288, 0.0, 0.0])] {
+        let s = thesis_episode(index, mass, com);
+        assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        assert!(s.velocity_stop.is_none() && s.final_position_error_m < 0.005, "episode {index}: {} m, {:?}", s.final_position_error_m, s.velocity_stop);
+        let mut sc = envelope.scenario(&envelope.draw(1, index));
+        sc.controller.max_tool_yaw = 0.0;
+        let refused = run_scenario(&sc).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(refused.contains("cannot reach") && refused.contains("no other tool aim"), "episode {index} without the yaw: {refused}");
+    }
+}

@@ -91,11 +91,10 @@ impl Controller {
         Ok(Self { plan: Plan::new(params, urdf)?, state: State::default() })
     }
 
-    /// The tool pitch each arm runs with: `tool_pitch`, or the first of
-    /// [`tool_pitch_candidates`](super::plan::tool_pitch_candidates) with which the arm
-    /// reaches the whole task.
-    pub fn tool_pitch(&self) -> [f64; 2] {
-        self.plan.tool_pitch
+    /// How each arm's tool points: `tool_pitch` in the base's plane, or the first of the
+    /// candidates ([`ToolAim`](super::plan::ToolAim)) with which the arm reaches the whole task.
+    pub fn tool_aim(&self) -> [super::plan::ToolAim; 2] {
+        self.plan.tool_aim
     }
 
     /// The parameters this controller runs with.

@@ -31,6 +31,9 @@ pub struct Params {
     /// Downward pitch of the tool axis from the horizontal (rad). The fingertip is a sphere, so
     /// only reach and the wrist's conditioning decide the tool's orientation.
     pub tool_pitch: f64,
+    /// How far the plan may turn the tool's horizontal part from the base's direction toward
+    /// the push when no pitch reaches in the base's plane (rad; 0: never).
+    pub max_tool_yaw: f64,
     /// Force closure controller (eqs. 3.3–3.8).
     pub force_closure: ForceClosureParams,
     /// Mass used for the squeeze.
@@ -70,6 +73,7 @@ impl Default for Params {
             parcel_size: [0.2, 0.2, 0.2],
             fingertip_radius: 0.04,
             tool_pitch: 0.2,
+            max_tool_yaw: 2.4,
             force_closure: ForceClosureParams::default(),
             squeeze_mass: SqueezeMass::Fixed,
             squeeze_mass_kg: 8.0,
@@ -121,6 +125,7 @@ impl Params {
             ("parcel_size", &self.parcel_size, Bound::Positive),
             ("fingertip_radius", &[self.fingertip_radius], Bound::Positive),
             ("tool_pitch", &[self.tool_pitch], Bound::Finite),
+            ("max_tool_yaw", &[self.max_tool_yaw], Bound::NonNegative),
             ("force_closure.mu", &[fc.mu], Bound::Positive),
             ("force_closure.safety", &[fc.safety], Bound::AtLeastOne),
             ("force_closure.kp_x", &[fc.kp_x], Bound::NonNegative),

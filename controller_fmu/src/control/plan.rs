@@ -46,6 +46,38 @@ pub fn tool_pitch_candidates(configured: f64) -> [f64; 8] {
     [0.0, 0.2, 0.4, 0.6, -0.1, 0.8, 1.0, 1.2].map(|d| configured + d)
 }
 
+/// Tool yaws tried, with every pitch, when no pitch reaches with the tool in the base's plane
+/// (rad, toward the push). A long parcel near an arm brings its face to within a forearm of
+/// the shoulder: with the tool pointing away from the base the wrist comes closer still and A4
+/// folds to its limit; turned toward the push, the wrist moves out sideways, by up to the tool's
+/// length.
+pub const TOOL_YAW_CANDIDATES: [f64; 12] = [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2, 2.4];
+/// The wrist's collision radius in the plants (link 7's capsule, `plant_api::link_capsule_radius`)
+/// and how far behind the fingertip's centre it begins (the flange, `iiwa_joint_fingertip`), m.
+const WRIST_RADIUS: f64 = 0.04;
+const FLANGE_TO_FINGERTIP: f64 = 0.06;
+/// How far the wrist must stay off the squeezed face's plane at the grasp (m): a yawed tool
+/// lies nearly along the face, and its links would rub the parcel.
+pub const WRIST_FACE_CLEARANCE: f64 = 0.005;
+
+/// How the tool points at the fingertip: pitched down from the horizontal by `pitch`, its
+/// horizontal part turned from the base's direction toward the push by `yaw` (rad).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ToolAim {
+    pub pitch: f64,
+    pub yaw: f64,
+}
+
+impl ToolAim {
+    /// Every candidate in turn: the pitches in the base's plane, then the tools yawed up to
+    /// `max_yaw`.
+    fn candidates(configured_pitch: f64, max_yaw: f64) -> impl Iterator<Item = ToolAim> {
+        let pitches = tool_pitch_candidates(configured_pitch);
+        let yaws = std::iter::once(0.0).chain(TOOL_YAW_CANDIDATES.into_iter().filter(move |&y| y <= max_yaw));
+        yaws.flat_map(move |yaw| pitches.map(|pitch| ToolAim { pitch, yaw }))
+    }
+}
+
 /// What the controller knows before the first step.
 #[derive(Clone, Debug)]
 pub struct Plan {
@@ -58,8 +90,8 @@ pub struct Plan {
     pub push: [Vector3<f64>; 2],
     /// Each arm's pre-grasp configuration, from inverse kinematics.
     pub pregrasp_q: [SVector<f64, 7>; 2],
-    /// Each arm's tool pitch (rad), chosen for reach.
-    pub tool_pitch: [f64; 2],
+    /// Each arm's tool pitch and yaw, chosen for reach.
+    pub tool_aim: [ToolAim; 2],
     /// The durations of PreGrasp … Retreat (s) inside the limits (see [`timing`](super::timing));
     /// the joint-space move's is the schedule's until the first step knows where it starts
     /// ([`Plan::joint_move`]).
@@ -107,26 +139,30 @@ impl Plan {
             models_locked: [build6(&bases[0]).map_err(model_error)?, build6(&bases[1]).map_err(model_error)?],
             push: [Vector3::x(), -Vector3::x()],
             pregrasp_q: [SVector::zeros(); 2],
-            tool_pitch: [params.tool_pitch; 2],
+            tool_aim: [ToolAim { pitch: params.tool_pitch, yaw: 0.0 }; 2],
             durations: Timeline::requested_durations(&params.schedule, params.trajectory.duration),
             carry_profile: None,
             bounds,
             via_q: None,
         };
-        // Each arm's pitch: the first candidate that reaches the whole task, unless its paths
+        // Each arm's aim: the first candidate that reaches the whole task, unless its paths
         // need a stretch (fixed) or for the fastest timing, where the candidate whose paths
         // are quickest inside the limits wins (before stretching, use what the arm offers).
+        // A yawed tool is tried only when no pitch in the base's plane reaches.
         let mut paths: [Option<ArmPaths>; 2] = [None, None];
         for arm in 0..2 {
             let mut first_error = None;
-            let mut best: Option<(f64, f64, SVector<f64, 7>, ArmPaths)> = None;
-            for pitch in tool_pitch_candidates(params.tool_pitch) {
-                let candidate = plan.check_reach(arm, pitch).and_then(|q| Ok((q, plan.arm_paths(arm, pitch, &q)?)));
+            let mut best: Option<(f64, ToolAim, SVector<f64, 7>, ArmPaths)> = None;
+            for aim in ToolAim::candidates(params.tool_pitch, params.max_tool_yaw) {
+                if aim.yaw != 0.0 && best.is_some() {
+                    break;
+                }
+                let candidate = plan.check_reach(arm, aim).and_then(|q| Ok((q, plan.arm_paths(arm, aim, &q)?)));
                 match candidate {
                     Ok((q, arm_paths)) => {
                         let (score, as_asked) = plan.timed_score(&arm_paths);
                         if best.is_none() || score < best.as_ref().map_or(f64::INFINITY, |b| b.0) - 1e-9 {
-                            best = Some((score, pitch, q, arm_paths));
+                            best = Some((score, aim, q, arm_paths));
                         }
                         // fixed: the first candidate (in the order of the least change) that
                         // keeps every phase as asked.
@@ -139,11 +175,17 @@ impl Plan {
                 }
             }
             match best {
-                Some((_, pitch, q, arm_paths)) => {
-                    (plan.pregrasp_q[arm], plan.tool_pitch[arm]) = (q, pitch);
+                Some((_, aim, q, arm_paths)) => {
+                    (plan.pregrasp_q[arm], plan.tool_aim[arm]) = (q, aim);
                     paths[arm] = Some(arm_paths);
                 }
-                None => return Err(first_error.expect("a candidate failed")),
+                None => {
+                    let mut e = first_error.expect("a candidate failed");
+                    if let ParamError::Unreachable { reason, .. } = &mut e {
+                        reason.push_str("; no other tool aim reaches either");
+                    }
+                    return Err(e);
+                }
             }
         }
         plan.via_q = plan.via_configurations();
@@ -152,9 +194,9 @@ impl Plan {
         Ok(plan)
     }
 
-    /// Sample `arm`'s approach, carry and retreat with the tool pitched by `pitch` from the
+    /// Sample `arm`'s approach, carry and retreat with the tool aimed by `aim` from the
     /// pre-grasp `pregrasp`, and the shortest quintic of each inside [`Plan::bounds`].
-    fn arm_paths(&self, arm: usize, pitch: f64, pregrasp: &SVector<f64, 7>) -> Result<ArmPaths, ParamError> {
+    fn arm_paths(&self, arm: usize, aim: ToolAim, pregrasp: &SVector<f64, 7>) -> Result<ArmPaths, ParamError> {
         let p = self.params;
         let (sched, traj) = (&p.schedule, &p.trajectory);
         let bounds = self.bounds;
@@ -167,12 +209,12 @@ impl Plan {
             }
         };
         let (model, locked) = (&self.models[arm], &self.models_locked[arm]);
-        let line = StraightLine { start: model.forward_kinematics_world(pregrasp), goal: self.fingertip_target(arm, traj.pick, sched.contact_gap, pitch) };
+        let line = StraightLine { start: model.forward_kinematics_world(pregrasp), goal: self.fingertip_target(arm, traj.pick, sched.contact_gap, aim) };
         let points = sample_joint_path::<{ LINE_GRID + 1 }>(model, locked, p.chain, &line, pregrasp, &PathLoad::NONE, arm, "trajectory.pick", "approach")?;
         let approach = quintic_min_duration(&points, &bounds).map_err(torque_error("approach"))?;
         // The carry: half the believed parcel at each contact, squeezed with the squeeze budget.
         let nominal = self.nominal_grasp_position(arm);
-        let path = CarryPath { params: &p, rotation: self.tool_rotation(arm, &nominal, pitch), offset: nominal - Vector3::from(traj.pick) };
+        let path = CarryPath { params: &p, rotation: self.tool_rotation(arm, &nominal, aim), offset: nominal - Vector3::from(traj.pick) };
         let load = PathLoad {
             mass: 0.5 * p.squeeze_mass_kg,
             squeeze: 0.5 * p.limits.squeeze_fraction * p.force_closure.max_internal_force,
@@ -261,7 +303,7 @@ impl Plan {
         raised[2] += 0.5 * p.parcel_size[2] + p.fingertip_radius + VIA_HEIGHT;
         let mut via = self.pregrasp_q;
         for (arm, q) in via.iter_mut().enumerate() {
-            let pose = self.fingertip_target(arm, raised, p.schedule.clearance, self.tool_pitch[arm]);
+            let pose = self.fingertip_target(arm, raised, p.schedule.clearance, self.tool_aim[arm]);
             *q = self.solve_ik(arm, &pose, &self.pregrasp_q[arm], "trajectory.pick", "via").ok()?;
         }
         Some(via)
@@ -323,11 +365,11 @@ impl Plan {
     }
 
     /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
-    /// `gap` away from the parcel face and the tool pitched down by `pitch`.
-    pub fn fingertip_target(&self, arm: usize, parcel: [f64; 3], gap: f64, pitch: f64) -> Matrix4<f64> {
+    /// `gap` away from the parcel face and the tool aimed by `aim`.
+    pub fn fingertip_target(&self, arm: usize, parcel: [f64; 3], gap: f64, aim: ToolAim) -> Matrix4<f64> {
         let half = 0.5 * self.params.parcel_size[0] + self.params.fingertip_radius + gap;
         let p = Vector3::from(parcel) - self.push[arm] * half;
-        se3::transform(&self.tool_rotation(arm, &p, pitch), &p)
+        se3::transform(&self.tool_rotation(arm, &p, aim), &p)
     }
 
     /// The fingertip centre of `arm` in contact with the parcel at the pick position.
@@ -336,27 +378,37 @@ impl Plan {
         Vector3::from(self.params.trajectory.pick) - self.push[arm] * half
     }
 
-    /// The fingertip's orientation at a fingertip centre `position` outside the carry: the
-    /// tool axis lies in the vertical plane through the arm's base and the fingertip (so A5
-    /// and A7 stay near zero and the wrist does not flip) and is pitched down by `pitch`:
-    /// `z_t = u cos β − ẑ sin β`, `y_t = ẑ × u`, `u` the horizontal direction from the base.
-    pub fn tool_rotation(&self, arm: usize, position: &Vector3<f64>, pitch: f64) -> Matrix3<f64> {
+    /// The fingertip's orientation at a fingertip centre `position` outside the carry: with
+    /// no yaw the tool axis lies in the vertical plane through the arm's base and the
+    /// fingertip (so A5 and A7 stay near zero and the wrist does not flip); it is pitched down
+    /// by β = `aim.pitch`: `z_t = u cos β − ẑ sin β`, `y_t = ẑ × u`, where `u` is the horizontal
+    /// direction from the base turned by ψ = `aim.yaw` toward the push, `u = u₀ cos ψ + w sin ψ`
+    /// (`w ⊥ u₀` horizontal, on the push's side).
+    pub fn tool_rotation(&self, arm: usize, position: &Vector3<f64>, aim: ToolAim) -> Matrix3<f64> {
         let base = se3::translation(self.models[arm].base_pose());
-        let u = Vector3::new(position.x - base.x, position.y - base.y, 0.0).normalize();
+        let u0 = Vector3::new(position.x - base.x, position.y - base.y, 0.0).normalize();
+        let side = Vector3::z().cross(&u0);
+        let w = if side.dot(&self.push[arm]) < 0.0 { -side } else { side };
+        let u = u0 * aim.yaw.cos() + w * aim.yaw.sin();
         let y = Vector3::z().cross(&u);
-        let z = u * pitch.cos() - Vector3::z() * pitch.sin();
+        let z = u * aim.pitch.cos() - Vector3::z() * aim.pitch.sin();
         Matrix3::from_columns(&[y.cross(&z), y, z])
     }
 
     /// Solve the inverse kinematics of `arm`'s pre-grasp, grasp, carry and place poses with the
-    /// tool pitched down by `pitch`; the pre-grasp configuration, or why a pose is out of reach.
-    fn check_reach(&self, arm: usize, pitch: f64) -> Result<SVector<f64, 7>, ParamError> {
+    /// tool aimed by `aim`; the pre-grasp configuration, or why a pose is out of reach.
+    fn check_reach(&self, arm: usize, aim: ToolAim) -> Result<SVector<f64, 7>, ParamError> {
         let traj = self.params.trajectory;
-        let pre = self.fingertip_target(arm, traj.pick, self.params.schedule.clearance, pitch);
+        let clearance = self.wrist_face_clearance(arm, aim);
+        if clearance < WRIST_FACE_CLEARANCE {
+            let reason = format!("the wrist would pass {:.1} mm off the parcel's face", 1e3 * clearance);
+            return Err(ParamError::Unreachable { parameter: "trajectory.pick", arm: arm + 1, what: "grasp", reason });
+        }
+        let pre = self.fingertip_target(arm, traj.pick, self.params.schedule.clearance, aim);
         let pregrasp = self.solve_ik_seeded(arm, &pre, "trajectory.pick", "pre-grasp")?;
         self.clear_of_joint_limits(arm, &pregrasp, "trajectory.pick", "pre-grasp")?;
         // The carry keeps the grasp's orientation: check the path is reachable with it.
-        let grasp = self.fingertip_target(arm, traj.pick, 0.0, pitch);
+        let grasp = self.fingertip_target(arm, traj.pick, 0.0, aim);
         let at = |centre: [f64; 3]| {
             let offset = Vector3::from(centre) - Vector3::from(traj.pick);
             se3::transform(&se3::rotation(&grasp), &(se3::translation(&grasp) + offset))
@@ -372,6 +424,15 @@ impl Plan {
             self.clear_of_joint_limits(arm, &q, "trajectory", what)?;
         }
         Ok(pregrasp)
+    }
+
+    /// How far the wrist's nearest point stays off the squeezed face's plane with the tool aimed
+    /// by `aim` at the grasp (m): the fingertip's radius plus how far the flange leans back from
+    /// the face, less the wrist's radius.
+    fn wrist_face_clearance(&self, arm: usize, aim: ToolAim) -> f64 {
+        let nominal = self.nominal_grasp_position(arm);
+        let lean = self.tool_rotation(arm, &nominal, aim).column(2).dot(&self.push[arm]);
+        self.params.fingertip_radius + FLANGE_TO_FINGERTIP * lean - WRIST_RADIUS
     }
 
     /// An inverse-kinematics solution is clamped into the joint limits, but the task-space
@@ -455,17 +516,45 @@ mod tests {
     fn the_default_plan_reaches_with_the_first_pitch_that_needs_no_stretch_and_mirrors_the_arms() {
         let p = Params::default();
         let plan = Plan::new(p, crate::model::IIWA14_URDF).expect("reachable");
-        assert_eq!(plan.tool_pitch, [p.tool_pitch + 1.0; 2]);
+        assert_eq!(plan.tool_aim, [ToolAim { pitch: p.tool_pitch + 1.0, yaw: 0.0 }; 2]);
         assert_eq!(plan.durations[3], p.trajectory.duration);
-        let configured = Plan { tool_pitch: [p.tool_pitch; 2], ..plan.clone() };
-        let q = configured.check_reach(0, p.tool_pitch).expect("the configured pitch reaches");
-        let paths = configured.arm_paths(0, p.tool_pitch, &q).expect("timed");
+        let configured_aim = ToolAim { pitch: p.tool_pitch, yaw: 0.0 };
+        let configured = Plan { tool_aim: [configured_aim; 2], ..plan.clone() };
+        let q = configured.check_reach(0, configured_aim).expect("the configured pitch reaches");
+        let paths = configured.arm_paths(0, configured_aim, &q).expect("timed");
         assert!(paths.carry > p.trajectory.duration, "the configured pitch's carry needs {} s", paths.carry);
         let tips = [0, 1].map(|a| se3::translation(&plan.models[a].forward_kinematics_world(&plan.pregrasp_q[a])));
         assert!((tips[0].x + tips[1].x).abs() < 1e-6 && (tips[0].y - tips[1].y).abs() < 1e-6, "{tips:?}");
         let half = 0.5 * p.parcel_size[0] + p.fingertip_radius;
         assert!((plan.nominal_grasp_position(0) - Vector3::new(-half, -0.4, 0.1)).norm() < 1e-12);
         assert_eq!(plan.pregrasp_q[0][2], 0.0, "A3 stays at 0 in the locked-A3 mode");
+    }
+
+    /// `thesis` episode 2 (seed 1): a 0.336 m long parcel at x = 0.189 m puts its +x face
+    /// 0.39 m from arm 2's base in x. No pitch reaches it with the tool in the base's plane (A4
+    /// folds to its limit); the tool turned toward the push does, with the wrist off the face.
+    #[test]
+    fn a_long_parcel_by_a_base_is_reached_with_the_tool_turned_toward_the_push() {
+        let size = [0.336, 0.267, 0.302];
+        let mut p = Params::default().with_parcel_on_floor(size, [0.1889, -0.4], [0.0, 0.4]);
+        p.parcel_size = size;
+        let plan = Plan::new(p, crate::model::IIWA14_URDF).expect("reachable with a yawed tool");
+        assert_eq!(plan.tool_aim[0].yaw, 0.0, "the far arm keeps the base's plane");
+        assert!(plan.tool_aim[1].yaw > 0.0, "{:?}", plan.tool_aim);
+        assert!(plan.wrist_face_clearance(1, plan.tool_aim[1]) >= WRIST_FACE_CLEARANCE);
+        let e = Plan::new(Params { max_tool_yaw: 0.0, ..p }, crate::model::IIWA14_URDF).unwrap_err();
+        assert!(matches!(e, ParamError::Unreachable { arm: 2, .. }), "{e}");
+        assert!(e.to_string().contains("no other tool aim"), "{e}");
+    }
+
+    /// A tool yawed until it lies along the face would rub the parcel with the wrist: refused.
+    #[test]
+    fn a_tool_along_the_face_is_refused() {
+        let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
+        let along = ToolAim { pitch: 0.2, yaw: 2.4 };
+        assert!(plan.wrist_face_clearance(0, along) < WRIST_FACE_CLEARANCE);
+        let e = plan.check_reach(0, along).unwrap_err();
+        assert!(e.to_string().contains("off the parcel's face"), "{e}");
     }
 
     #[test]
@@ -550,16 +639,16 @@ mod timing_tests {
                     }
                 }
                 for arm in 0..2 {
-                    let pitch = plan.tool_pitch[arm];
+                    let aim = plan.tool_aim[arm];
                     let (model, locked) = (&plan.models[arm], &plan.models_locked[arm]);
                     let nominal = plan.nominal_grasp_position(arm);
-                    let carry = CarryPath { params: &p, rotation: plan.tool_rotation(arm, &nominal, pitch), offset: nominal - Vector3::from(p.trajectory.pick) };
+                    let carry = CarryPath { params: &p, rotation: plan.tool_rotation(arm, &nominal, aim), offset: nominal - Vector3::from(p.trajectory.pick) };
                     let load = PathLoad { mass: 0.5 * p.squeeze_mass_kg, squeeze: 0.5 * p.limits.squeeze_fraction * p.force_closure.max_internal_force, push: plan.push[arm], fingertip_radius: p.fingertip_radius };
                     let seed = plan.pregrasp_q[arm];
                     let points = sample_joint_path::<CHECK>(model, locked, p.chain, &carry, &seed, &load, arm, "t", "carry").unwrap();
                     let w = worst_ratio(&points, &b, plan.durations[3], &|t| plan.carry_scaling(t));
                     assert!(w.iter().all(|&r| r <= 1.01), "{what}: carry, arm {}: |q̇|, |q̈|, |τ| at {w:?} of their bounds", arm + 1);
-                    let line = StraightLine { start: model.forward_kinematics_world(&seed), goal: plan.fingertip_target(arm, p.trajectory.pick, p.schedule.contact_gap, pitch) };
+                    let line = StraightLine { start: model.forward_kinematics_world(&seed), goal: plan.fingertip_target(arm, p.trajectory.pick, p.schedule.contact_gap, aim) };
                     let points = sample_joint_path::<CHECK>(model, locked, p.chain, &line, &seed, &PathLoad::NONE, arm, "t", "approach").unwrap();
                     let w = worst_ratio(&points, &b, plan.durations[1], &|t| quintic_time_scaling_at(t, plan.durations[1]));
                     assert!(w.iter().all(|&r| r <= 1.01), "{what}: approach, arm {}: {w:?}", arm + 1);
@@ -635,3 +724,5 @@ mod timing_tests {
         assert_eq!(p.validate().unwrap_err().parameter(), "limits.velocity_fraction");
     }
 }
+
+

@@ -65,7 +65,7 @@ impl ArmSegment {
         if next == Phase::Carry {
             let nominal = plan.nominal_grasp_position(arm);
             self.carry_offset = se3::translation(pose) - nominal;
-            self.carry_rotation = plan.tool_rotation(arm, &nominal, plan.tool_pitch[arm]);
+            self.carry_rotation = plan.tool_rotation(arm, &nominal, plan.tool_aim[arm]);
         }
     }
 }
@@ -99,11 +99,11 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
     let PhaseTime { phase, since, duration } = at;
     let p = &plan.params;
     let (sched, traj) = (&p.schedule, &p.trajectory);
-    let pitch = plan.tool_pitch[arm];
+    let aim = plan.tool_aim[arm];
     // Away from the placed parcel, translation only: the tool keeps its orientation.
     let retreat = |duration: f64| {
         let start = segment.start;
-        let mut goal = plan.fingertip_target(arm, traj.place, sched.clearance, pitch);
+        let mut goal = plan.fingertip_target(arm, traj.place, sched.clearance, aim);
         goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(&start));
         goal[(1, 3)] = start[(1, 3)];
         goal[(2, 3)] = start[(2, 3)];
@@ -111,7 +111,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
     };
     match phase {
         Phase::PreGrasp => None,
-        Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, traj.pick, sched.contact_gap, pitch), since, duration)),
+        Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, traj.pick, sched.contact_gap, aim), since, duration)),
         Phase::Retreat => retreat(duration),
         Phase::Done => retreat(0.0),
         Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
@@ -143,7 +143,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             // the wrist's deflection under the contacts' moment, which whips the wrist once they
             // let go.
             let rotation = match phase {
-                Phase::Squeeze => plan.tool_rotation(arm, &position, pitch),
+                Phase::Squeeze => plan.tool_rotation(arm, &position, aim),
                 Phase::Release => {
                     let r0 = turned_about_x(&segment.carry_rotation, contact.wrist_turn);
                     let deflection = se3::log_so3(&(r0.transpose() * se3::rotation(pose)));
@@ -227,7 +227,7 @@ mod tests {
     #[test]
     fn the_carry_target_follows_the_parcel_and_leaves_x_to_the_force() {
         let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
-        let pose = plan.fingertip_target(0, plan.params.trajectory.pick, 0.0, plan.tool_pitch[0]);
+        let pose = plan.fingertip_target(0, plan.params.trajectory.pick, 0.0, plan.tool_aim[0]);
         let mut segment = ArmSegment::default();
         segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
@@ -256,7 +256,7 @@ mod tests {
     fn the_release_continues_the_carry_lowers_the_parcel_and_fades_the_deflection() {
         let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
         let place = plan.params.trajectory.place;
-        let nominal = plan.fingertip_target(0, place, 0.0, plan.tool_pitch[0]);
+        let nominal = plan.fingertip_target(0, place, 0.0, plan.tool_aim[0]);
         // The tool deflected by 0.1 rad about its own axis, the parcel 3 mm above its rest.
         let deflected = se3::transform(&(se3::rotation(&nominal) * se3::exp_so3(&Vector3::new(0.0, 0.0, 0.1))), &se3::translation(&nominal));
         let mut segment = ArmSegment { carry_rotation: se3::rotation(&nominal), ..ArmSegment::default() };
