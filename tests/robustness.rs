@@ -143,3 +143,15 @@ fn long_parcels_by_a_base_are_reached_with_the_tool_turned_toward_the_push() {
         assert!(refused.contains("cannot reach") && refused.contains("no other tool aim"), "episode {index} without the yaw: {refused}");
     }
 }
+
+/// The release's force integral. Ramping the squeeze down faster than the contact relaxes,
+/// the fingertips measure more push than asked; the integral of that error wound to its
+/// −2 N·s limit, and when arm 2's contact let go it dragged the fingertip off the face at
+/// 0.2 m/s near the wrist singularity (A5 at 1.017× its datasheet speed). Now the integral
+/// may take the push back to zero but never below (`hybrid::hybrid_torques`).
+#[test]
+fn a_released_parcel_does_not_whip_the_wrist_as_the_contact_lets_go() {
+    let s = thesis_episode(17, 7.136, [0.0, 0.0905, 0.0]);
+    assert!(s.velocity_stop.is_none(), "stopped: {:?}", s.velocity_stop);
+    assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
+}

@@ -132,4 +132,28 @@ mod tests {
             assert_eq!((u.feedforward, u.feedback, u.sigma_min), (t.feedforward, t.feedback, None));
         }
     }
+
+    /// A squeeze ramped down faster than the contact relaxes measures more than it asks for;
+    /// the force integral may take the push back to zero but not pull the fingertip off the
+    /// face (thesis episode 17, seed 1: wound to −2 N·s, it dragged arm 2's fingertip away at
+    /// 0.2 m/s once the contact let go, and A5 whipped to 1.02× its datasheet speed).
+    #[test]
+    fn the_force_integral_never_pulls_the_fingertip_off_the_face() {
+        let q = [0.2, 0.7, 0.0, -1.3, 0.0, 1.0, 0.0];
+        let e = eval_at(q, [0.0; 7]);
+        let p = Params::default();
+        let target = HybridTarget { pose: e.pose, twist: Vector6::zeros(), twist_rate: Vector6::zeros(), push_direction: Some(Vector3::x()), force: 10.0, measured_force: 40.0, moment: Vector3::zeros() };
+        let mut state = HybridState::default();
+        for _ in 0..240 {
+            task_space_torques(&p, &mut state, &e, &target, &SVector::from(q), 1.0 / 240.0, false).unwrap();
+        }
+        assert!((state.force_integral + target.force / p.hybrid.kfi).abs() < 1e-12, "{}", state.force_integral);
+        assert!(-p.hybrid.force_integral_limit < state.force_integral);
+        // Pushing harder than the squeeze asks is still integrated up to the limit.
+        let target = HybridTarget { measured_force: 0.0, ..target };
+        for _ in 0..240 {
+            task_space_torques(&p, &mut state, &e, &target, &SVector::from(q), 1.0 / 240.0, false).unwrap();
+        }
+        assert_eq!(state.force_integral, p.hybrid.force_integral_limit);
+    }
 }

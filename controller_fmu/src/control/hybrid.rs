@@ -256,8 +256,13 @@ pub fn hybrid_torques<const N: usize>(
         Some(a) => {
             let p = MotionProjection::new(a, &lambda_inv);
             let force_error = target.force - target.measured_force;
+            // A fingertip can only push: the integral may take the desired force back to zero
+            // but never pull the fingertip off the face. A squeeze ramped down faster than the
+            // contact relaxes winds it below that, and when the contact lets go the wound-up
+            // pull drags the fingertip away at the damping's terminal speed.
             let flim = gains.force_integral_limit;
-            state.force_integral = (state.force_integral + force_error * h).clamp(-flim, flim);
+            let floor = if gains.kfi > 0.0 { (-target.force.max(0.0) / gains.kfi).max(-flim) } else { -flim };
+            state.force_integral = (state.force_integral + force_error * h).clamp(floor, flim);
             let push_speed = a.dot(&twist);
             let f_fb = gains.kfp * force_error + gains.kfi * state.force_integral - gains.force_damping * push_speed;
             // (I − P) F = F for F along Aᵀ, so the force part needs no projection.
