@@ -75,7 +75,7 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    fn refused(failure: &str, criterion: Criterion, wall_time_s: f64) -> Outcome {
+    pub(crate) fn refused(failure: &str, criterion: Criterion, wall_time_s: f64) -> Outcome {
         Outcome {
             success: false,
             failure: Some(failure.into()),

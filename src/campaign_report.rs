@@ -401,6 +401,121 @@ fn velocity_stops(rows: &[Row]) -> String {
     md
 }
 
+/// A fix the controller carries against one failure class of the `thesis` campaign, and the
+/// setting that takes it out again for the ablation.
+pub struct Fix {
+    /// Folder suffix of the ablation's campaign: `thesis-without-<slug>`.
+    pub slug: &'static str,
+    pub class: &'static str,
+    /// The failure mode the class ended in.
+    pub mode: &'static str,
+    pub cause: &'static str,
+    pub fix: &'static str,
+    /// The setting that takes the fix out, as `[base.controller]` TOML.
+    pub ablation: &'static str,
+    pub ablate: fn(&mut controller_fmu::control::Params),
+    /// The test that pins a parcel the fix saves.
+    pub test: &'static str,
+}
+
+/// The fixes against the `thesis` campaign's failure classes, in the order they were found.
+pub const FIXES: [Fix; 4] = [
+    Fix {
+        slug: "wrist-levelling",
+        class: "Parcels turned about the grasp axis at lift-off",
+        mode: "velocity_limit",
+        cause: "A CoM off the grasp axis in y turns the parcel about x at lift-off against the torsional friction; the tools, held to their grasp orientation, \
+                fought the turn and the wrists whipped (A7 past its datasheet speed)",
+        fix: "The tools' orientation target turns with the measured twist about the grasp axis (β̇ = −k φ, `force_closure.wrist_level_rate` k = 5 1/s)",
+        ablation: "force_closure.wrist_level_rate = 0.0",
+        ablate: |p| p.force_closure.wrist_level_rate = 0.0,
+        test: "a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits",
+    },
+    Fix {
+        slug: "pitch-levelling",
+        class: "Parcels heavier at one fingertip",
+        mode: "missed_target",
+        cause: "The payload model splits m̂ half and half over the arms while the fingertip nearer the CoM carries more; the lighter side over-lifts, the parcel \
+                pitches about y and its low corner touches the floor before the place",
+        fix: "The line between the fingertips' targets tilts against the measured pitch (β̇ = −k φ, `force_closure.pitch_level_rate` k = 1 1/s)",
+        ablation: "force_closure.pitch_level_rate = 0.0",
+        ablate: |p| p.force_closure.pitch_level_rate = 0.0,
+        test: "a_parcel_heavier_at_one_fingertip_is_levelled_and_placed",
+    },
+    Fix {
+        slug: "tool-yaw",
+        class: "Long parcels by a base",
+        mode: "unreachable",
+        cause: "A long parcel near one arm puts its face within a forearm of that arm's shoulder; with the tool in the vertical plane through the base every \
+                pitch folds A4 to its limit",
+        fix: "When no pitch reaches in that plane, the tool's horizontal part turns toward the push (up to `max_tool_yaw` = 2.4 rad), the wrist kept 5 mm off the face",
+        ablation: "max_tool_yaw = 0.0",
+        ablate: |p| p.max_tool_yaw = 0.0,
+        test: "long_parcels_by_a_base_are_reached_with_the_tool_turned_toward_the_push",
+    },
+    Fix {
+        slug: "unilateral-force",
+        class: "Wrists whipped as the release lets go",
+        mode: "velocity_limit",
+        cause: "The squeeze ramps down faster than the contact relaxes, the fingertips measure more push than asked and the force integral winds to −2 N·s; when a \
+                contact lets go, that pull drags the fingertip off the face",
+        fix: "The force integral may take the push back to zero but never below (`hybrid.unilateral_force`)",
+        ablation: "hybrid.unilateral_force = false",
+        ablate: |p| p.hybrid.unilateral_force = false,
+        test: "a_released_parcel_does_not_whip_the_wrist_as_the_contact_lets_go",
+    },
+];
+
+/// The failure-class section: for each of [`FIXES`], the `thesis` campaign's first episodes
+/// with the fix (`baseline`) and without it (`ablated`, same seed and indices): failures of the
+/// class's mode and in all, and the episodes the fix saves.
+pub fn fixes_section(baseline: &[Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, controller: &str, out: &Path) -> String {
+    let mut md = String::from("## Failure classes of `thesis` and their fixes
+
+");
+    let n = ablated.first().map_or(0, |(_, rows)| rows.len());
+    let with: Vec<&Row> = baseline.iter().filter(|r| r.index < n as u64).collect();
+    let count = |rows: &[&Row], mode: Option<&str>| rows.iter().filter(|r| !r.outcome.success && mode.is_none_or(|m| r.outcome.failure.as_deref() == Some(m))).count();
+    let _ = writeln!(
+        md,
+        "Each fix below is taken out on its own (its setting under `[base.controller]` in a copy of `envelopes/thesis.toml`) and the envelope's first {n} episodes rerun \
+         with seed {seed}: the rows are in `{}/thesis-without-<fix>/`. The failures of the class's mode and in all, with the fix and without:\n",
+        out.display()
+    );
+    let _ = writeln!(md, "| class | mode | with the fix | without | all failures with | without | setting that takes it out |\n|---|---|---|---|---|---|---|");
+    for (fix, rows) in ablated {
+        let without: Vec<&Row> = rows.iter().collect();
+        let _ = writeln!(
+            md,
+            "| {} | `{}` | {} | {} | {} | {} | `{}` |",
+            fix.class,
+            fix.mode,
+            count(&with, Some(fix.mode)),
+            count(&without, Some(fix.mode)),
+            count(&with, None),
+            count(&without, None),
+            fix.ablation
+        );
+    }
+    md.push('\n');
+    let envelope = Envelope::load("thesis").expect("built in");
+    for (fix, rows) in ablated {
+        let _ = writeln!(md, "### {}\n\n**Cause.** {}.\n\n**Fix.** {}.\n", fix.class, fix.cause, fix.fix);
+        let saved: Vec<u64> = rows.iter().filter(|r| !r.outcome.success && with.iter().any(|w| w.index == r.index && w.outcome.success)).map(|r| r.index).collect();
+        let lost: usize = rows.iter().filter(|r| r.outcome.success && with.iter().any(|w| w.index == r.index && !w.outcome.success)).count();
+        let _ = write!(md, "**Ablation** (`{}`): {} of the {n} episodes fail without the fix and succeed with it", fix.ablation, saved.len());
+        if lost > 0 {
+            let _ = write!(md, ", {lost} the other way");
+        }
+        md.push_str(".");
+        if let Some(&i) = saved.first() {
+            let _ = write!(md, " The first, episode {i}, with the fix: `{}`.", replay_command(&envelope, seed, i, controller));
+        }
+        let _ = writeln!(md, " Pinned by `tests/robustness.rs::{}`.\n", fix.test);
+    }
+    md
+}
+
 /// `report.md` and its figures (`figures/`) into a campaign's folder.
 ///
 /// # Errors
@@ -420,7 +535,28 @@ pub fn write_report(dir: &Path, rows: &[Row], s: &CampaignSummary, envelope: &En
 
 #[cfg(test)]
 mod tests {
-    use super::quantile;
+    use super::*;
+    use crate::campaign::Outcome;
+    use crate::criterion::Criterion;
+
+    /// Episode 0 reached only with the fix, episode 1 by neither, episode 2 by both: the
+    /// class's failures 1 with and 2 without, one episode saved, named with its replay.
+    #[test]
+    fn the_fix_section_counts_the_class_with_and_without_and_names_a_saved_episode() {
+        let envelope = Envelope::load("thesis").unwrap();
+        let row = |index: u64, failure: Option<&str>| {
+            let mut outcome = Outcome::refused(failure.unwrap_or(""), Criterion::Cell, 0.0);
+            (outcome.success, outcome.failure) = (failure.is_none(), failure.map(String::from));
+            Row { index, draw: envelope.draw(1, index), outcome }
+        };
+        let with = [row(0, None), row(1, Some("unreachable")), row(2, None)];
+        let without = vec![row(0, Some("unreachable")), row(1, Some("unreachable")), row(2, None)];
+        let fix = &FIXES[2];
+        assert_eq!(fix.mode, "unreachable");
+        let md = fixes_section(&with, &[(fix, without)], 1, "native", Path::new("out/campaign"));
+        assert!(md.contains(&format!("| {} | `unreachable` | 1 | 2 | 1 | 2 | `max_tool_yaw = 0.0` |", fix.class)), "{md}");
+        assert!(md.contains("1 of the 3 episodes fail without the fix and succeed with it") && md.contains("--replay 0 "), "{md}");
+    }
 
     #[test]
     fn quantiles_are_nearest_ranks() {

@@ -149,6 +149,13 @@ mod tests {
         }
         assert!((state.force_integral + target.force / p.hybrid.kfi).abs() < 1e-12, "{}", state.force_integral);
         assert!(-p.hybrid.force_integral_limit < state.force_integral);
+        // Without the floor (the thesis's law) it winds to the limit.
+        let gains = crate::control::hybrid::HybridGains { unilateral_force: false, ..p.hybrid };
+        let mut wound = HybridState::default();
+        for _ in 0..240 {
+            task_space_torques(&Params { hybrid: gains, ..p }, &mut wound, &e, &target, &SVector::from(q), 1.0 / 240.0, false).unwrap();
+        }
+        assert_eq!(wound.force_integral, -p.hybrid.force_integral_limit);
         // Pushing harder than the squeeze asks is still integrated up to the limit.
         let target = HybridTarget { measured_force: 0.0, ..target };
         for _ in 0..240 {

@@ -46,6 +46,9 @@ pub struct HybridGains {
     pub integral_limit: f64,
     /// Bound on |∫F_e| (anti-windup; N·s).
     pub force_integral_limit: f64,
+    /// A fingertip can only push: the force integral may take the desired push back to zero
+    /// but not below, K_fi ∫F_e ≥ −F_d (not in the thesis).
+    pub unilateral_force: bool,
 }
 
 impl HybridGains {
@@ -59,6 +62,7 @@ impl HybridGains {
         force_damping: 0.0,
         integral_limit: 1.0,
         force_integral_limit: 1000.0,
+        unilateral_force: false,
     };
 }
 
@@ -87,6 +91,7 @@ impl Default for HybridGains {
             force_damping: 150.0,
             integral_limit: 0.02,
             force_integral_limit: 2.0,
+            unilateral_force: true,
         }
     }
 }
@@ -261,7 +266,7 @@ pub fn hybrid_torques<const N: usize>(
             // contact relaxes winds it below that, and when the contact lets go the wound-up
             // pull drags the fingertip away at the damping's terminal speed.
             let flim = gains.force_integral_limit;
-            let floor = if gains.kfi > 0.0 { (-target.force.max(0.0) / gains.kfi).max(-flim) } else { -flim };
+            let floor = if gains.unilateral_force && gains.kfi > 0.0 { (-target.force.max(0.0) / gains.kfi).max(-flim) } else { -flim };
             state.force_integral = (state.force_integral + force_error * h).clamp(floor, flim);
             let push_speed = a.dot(&twist);
             let f_fb = gains.kfp * force_error + gains.kfi * state.force_integral - gains.force_damping * push_speed;
