@@ -419,7 +419,7 @@ pub struct Fix {
 }
 
 /// The fixes against the `thesis` campaign's failure classes, in the order they were found.
-pub const FIXES: [Fix; 4] = [
+pub const FIXES: [Fix; 5] = [
     Fix {
         slug: "wrist-levelling",
         class: "Parcels turned about the grasp axis at lift-off",
@@ -463,6 +463,17 @@ pub const FIXES: [Fix; 4] = [
         ablation: "hybrid.unilateral_force = false",
         ablate: |p| p.hybrid.unilateral_force = false,
         test: "a_released_parcel_does_not_whip_the_wrist_as_the_contact_lets_go",
+    },
+    Fix {
+        slug: "conditioned-carry",
+        class: "Heavy parcels carried near the wrist singularity",
+        mode: "velocity_limit",
+        cause: "the fixed timing took the first tool aim that keeps every phase's duration, whatever the wrist's conditioning along the carry; a heavy parcel \
+                turning at lift-off then costs the wrist 1/σ in joint rate and A7 went past its datasheet speed",
+        fix: "of the aims that keep the durations, the first whose carry keeps σ_min ≥ 0.15 (`min_carry_sigma`), else the best conditioned",
+        ablation: "min_carry_sigma = 0.0",
+        ablate: |p| p.min_carry_sigma = 0.0,
+        test: "heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist",
     },
 ];
 

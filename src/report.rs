@@ -296,10 +296,10 @@ fn analysis_markdown(f: &Findings) -> String {
         md += &format!(
             "- *Start off the centre plane (table 4.5).* With the bases at ±0.9 m a parcel at x = 0.2 m is out of arm 1's reach, whatever \
              the chain mode or IK seed (the iiwa reaches 0.42 + 0.40 m from A2 to A6, plus 0.186 m to the fingertip centre): {}. \
-             At ±0.82 m it is reached, but only stretched to a singularity: {}. The default is now ±{} m, and the controller picks \
-             each arm's tool pitch for reach (the configured pitch, else the first of steeper and flatter ones with which every \
+             At ±0.82 m it is reached with the arm stretched toward a singularity: {}. The default is now ±{} m, and the controller \
+             picks each arm's tool pitch for reach (the configured pitch, else the first of steeper and flatter ones with which every \
              checked pose is solved at least {} rad inside the joint limits and with the task Jacobian's smallest singular value \
-             ≥ {}): {}.\n",
+             ≥ {}, and of those that keep the durations, one whose carry stays better conditioned): {}.\n",
             outcome(&far.result),
             outcome(&mid.result),
             Scenario::default().scene.base_half_spacing,

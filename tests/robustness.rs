@@ -155,3 +155,17 @@ fn a_released_parcel_does_not_whip_the_wrist_as_the_contact_lets_go() {
     assert!(s.velocity_stop.is_none(), "stopped: {:?}", s.velocity_stop);
     assert!(s.success, "{:?}: {:?}", s.failure, s.failure_detail);
 }
+
+/// The carry's conditioning in the choice of aim. The first pitch whose phases all keep their
+/// durations carried these 7–8 kg parcels (CoM 0.05–0.08 m off in y) with the wrist near its
+/// singularity (σ_min 0.11–0.12); turned at lift-off, the parcel whipped A7 to 1.04× (572) and
+/// 1.01× (714) its datasheet speed. Now the fixed timing goes on to the first such aim whose
+/// carry stays at σ_min ≥ 0.15 (`min_carry_sigma`), or the best conditioned.
+#[test]
+fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist() {
+    for (index, mass, com) in [(572, 7.737, [0.0, -0.053, 0.0]), (714, 7.018, [0.0, -0.080, 0.0])] {
+        let s = thesis_episode(index, mass, com);
+        assert!(s.velocity_stop.is_none(), "episode {index} stopped: {:?}", s.velocity_stop);
+        assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+    }
+}

@@ -45,13 +45,15 @@ fn the_default_parcel_succeeds_at_the_thesis_duration_inside_the_velocity_limits
 }
 
 #[test]
-fn fastest_picks_the_default_parcel_in_under_four_seconds_inside_every_limit() {
+fn fastest_picks_the_default_parcel_in_about_four_seconds_inside_every_limit() {
     let e = run(&scenario(0.2, 2.0, TimingMode::Fastest));
     let s = &e.summary;
     assert!(s.success && s.velocity_stop.is_none(), "{s:#?}");
     let cycle = s.cycle_time_s.expect("released and clear");
-    assert!(cycle <= 4.0, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
-    assert!(s.picks_per_hour.unwrap() >= 900.0);
+    // 3.971 s while the force integral could pull the fingertips off the faces at the end of
+    // the release (`hybrid.unilateral_force = false`); now the retreat clears them, 38 ms later.
+    assert!(cycle <= 4.01, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
+    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 4.01);
     assert!(velocity_ratio(&e) < 1.0 && !s.torque_limit_exceeded, "{:?} {:?}", s.max_joint_velocity_rad_s, s.max_joint_torque_nm);
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "{:?}", s.torque_saturated_s);
     let tau = torque_limits();

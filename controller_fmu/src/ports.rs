@@ -240,6 +240,7 @@ pub static PORTS: &[Port] = &[
     real!(param "parcel_size", XYZ, Some("m"), "Parcel size", |d, k| d.params.parcel_size[k]),
     real!(param "fingertip_radius", SCALAR, Some("m"), "Fingertip sphere radius", |d, _| d.params.fingertip_radius),
     real!(param "tool_pitch", SCALAR, Some("rad"), "Downward pitch of the tool axis from the horizontal", |d, _| d.params.tool_pitch),
+    real!(param "min_carry_sigma", SCALAR, None, "The fixed timing's tool aim: the first that keeps the durations with the carry's smallest Jacobian singular value at least this, else the best conditioned (0: the first)", |d, _| d.params.min_carry_sigma),
     real!(param "max_tool_yaw", SCALAR, Some("rad"), "How far the tool may turn from the base's plane toward the push when no pitch in that plane reaches (0: never)", |d, _| d.params.max_tool_yaw),
     real!(param "force_closure.mu", SCALAR, None, "Coulomb friction coefficient between fingertip and parcel (> 0)", |d, _| d.params.force_closure.mu),
     real!(param "force_closure.safety", SCALAR, None, "Safety factor s >= 1 on the load (eq. 3.4)", |d, _| d.params.force_closure.safety),

@@ -34,6 +34,10 @@ pub struct Params {
     /// How far the plan may turn the tool's horizontal part from the base's direction toward
     /// the push when no pitch reaches in the base's plane (rad; 0: never).
     pub max_tool_yaw: f64,
+    /// The fixed timing takes the first tool aim that keeps every phase's duration and whose
+    /// carry keeps the chain Jacobian's smallest singular value at least this, else the best
+    /// conditioned of those that keep the durations (0: the first that keeps them).
+    pub min_carry_sigma: f64,
     /// Force closure controller (eqs. 3.3–3.8).
     pub force_closure: ForceClosureParams,
     /// Mass used for the squeeze.
@@ -74,6 +78,7 @@ impl Default for Params {
             fingertip_radius: 0.04,
             tool_pitch: 0.2,
             max_tool_yaw: 2.4,
+            min_carry_sigma: 0.15,
             force_closure: ForceClosureParams::default(),
             squeeze_mass: SqueezeMass::Fixed,
             squeeze_mass_kg: 8.0,
@@ -126,6 +131,7 @@ impl Params {
             ("fingertip_radius", &[self.fingertip_radius], Bound::Positive),
             ("tool_pitch", &[self.tool_pitch], Bound::Finite),
             ("max_tool_yaw", &[self.max_tool_yaw], Bound::NonNegative),
+            ("min_carry_sigma", &[self.min_carry_sigma], Bound::NonNegative),
             ("force_closure.mu", &[fc.mu], Bound::Positive),
             ("force_closure.safety", &[fc.safety], Bound::AtLeastOne),
             ("force_closure.kp_x", &[fc.kp_x], Bound::NonNegative),

@@ -148,11 +148,14 @@ impl Plan {
         // Each arm's aim: the first candidate that reaches the whole task, unless its paths
         // need a stretch (fixed) or for the fastest timing, where the candidate whose paths
         // are quickest inside the limits wins (before stretching, use what the arm offers).
-        // A yawed tool is tried only when no pitch in the base's plane reaches.
+        // A yawed tool is tried only when no pitch in the base's plane reaches. fixed: of the
+        // candidates that keep every phase as asked, the first (in the order of the least
+        // change) whose carry stays at σ_min ≥ `min_carry_sigma`, or the best conditioned.
         let mut paths: [Option<ArmPaths>; 2] = [None, None];
         for arm in 0..2 {
             let mut first_error = None;
             let mut best: Option<(f64, ToolAim, SVector<f64, 7>, ArmPaths)> = None;
+            let mut best_asked: Option<(f64, ToolAim, SVector<f64, 7>, ArmPaths)> = None;
             for aim in ToolAim::candidates(params.tool_pitch, params.max_tool_yaw) {
                 if aim.yaw != 0.0 && best.is_some() {
                     break;
@@ -161,12 +164,14 @@ impl Plan {
                 match candidate {
                     Ok((q, arm_paths)) => {
                         let (score, as_asked) = plan.timed_score(&arm_paths);
+                        let sigma = arm_paths.carry_points.iter().map(|p| p.sigma_min).fold(f64::INFINITY, f64::min);
+                        if as_asked && best_asked.as_ref().is_none_or(|b| sigma > b.0) {
+                            best_asked = Some((sigma, aim, q, arm_paths));
+                        }
                         if best.is_none() || score < best.as_ref().map_or(f64::INFINITY, |b| b.0) - 1e-9 {
                             best = Some((score, aim, q, arm_paths));
                         }
-                        // fixed: the first candidate (in the order of the least change) that
-                        // keeps every phase as asked.
-                        if as_asked {
+                        if as_asked && sigma >= params.min_carry_sigma {
                             break;
                         }
                     }
@@ -174,7 +179,7 @@ impl Plan {
                     Err(e) => first_error = first_error.or(Some(e)),
                 }
             }
-            match best {
+            match best_asked.or(best) {
                 Some((_, aim, q, arm_paths)) => {
                     (plan.pregrasp_q[arm], plan.tool_aim[arm]) = (q, aim);
                     paths[arm] = Some(arm_paths);
@@ -493,6 +498,7 @@ impl Plan {
 }
 
 /// One arm's sampled carry and the shortest quintics of its approach, carry and retreat (s).
+#[derive(Clone, Copy)]
 struct ArmPaths {
     approach: f64,
     carry: f64,
@@ -545,6 +551,32 @@ mod tests {
         let e = Plan::new(Params { max_tool_yaw: 0.0, ..p }, crate::model::IIWA14_URDF).unwrap_err();
         assert!(matches!(e, ParamError::Unreachable { arm: 2, .. }), "{e}");
         assert!(e.to_string().contains("no other tool aim"), "{e}");
+    }
+
+    /// `thesis` episode 572 (seed 1): the first pitch whose phases all keep their durations
+    /// carries arm 2 at σ_min 0.109, where a 7.7 kg parcel turning at lift-off whipped A7 to
+    /// 1.04× its datasheet speed; the plan goes on to a pitch whose carry stays better
+    /// conditioned.
+    #[test]
+    fn of_the_aims_that_keep_the_durations_a_well_conditioned_carry_is_taken() {
+        let size = [0.391, 0.267, 0.253];
+        let mut p = Params::default().with_parcel_on_floor(size, [0.0795, -0.4], [0.0, 0.4]);
+        p.parcel_size = size;
+        p.trajectory.duration = 2.62;
+        let plan = Plan::new(p, crate::model::IIWA14_URDF).unwrap();
+        let carry_sigma = |aim: ToolAim| {
+            let q = plan.check_reach(1, aim).unwrap();
+            let paths = plan.arm_paths(1, aim, &q).unwrap();
+            (paths.carry_points.iter().map(|p| p.sigma_min).fold(f64::INFINITY, f64::min), plan.timed_score(&paths).1)
+        };
+        let first = ToolAim { pitch: 1.2, yaw: 0.0 };
+        let (sigma, as_asked) = carry_sigma(first);
+        assert!(as_asked && sigma < p.min_carry_sigma, "{sigma}");
+        assert_ne!(plan.tool_aim[1], first);
+        let (sigma, as_asked) = carry_sigma(plan.tool_aim[1]);
+        assert!(as_asked && sigma >= p.min_carry_sigma, "{:?}: {sigma}", plan.tool_aim[1]);
+        let first_kept = Plan::new(Params { min_carry_sigma: 0.0, ..p }, crate::model::IIWA14_URDF).unwrap();
+        assert_eq!(first_kept.tool_aim[1], first);
     }
 
     /// A tool yawed until it lies along the face would rub the parcel with the wrist: refused.
@@ -724,5 +756,6 @@ mod timing_tests {
         assert_eq!(p.validate().unwrap_err().parameter(), "limits.velocity_fraction");
     }
 }
+
 
 

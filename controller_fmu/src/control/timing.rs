@@ -138,6 +138,8 @@ pub struct PathPoint {
     pub m_dq: SVector<f64, 7>,
     pub m_ddq_c: SVector<f64, 7>,
     pub static_torque: SVector<f64, 7>,
+    /// The chain Jacobian's smallest singular value there.
+    pub sigma_min: f64,
     /// The share of the velocity bound the point is timed for, [`velocity_share`].
     pub velocity_share: f64,
 }
@@ -168,6 +170,7 @@ impl PathPoint {
             m_dq: l(&a.m_dq, &b.m_dq),
             m_ddq_c: l(&a.m_ddq_c, &b.m_ddq_c),
             static_torque: l(&a.static_torque, &b.static_torque),
+            sigma_min: a.sigma_min * (1.0 - w) + b.sigma_min * w,
             velocity_share: a.velocity_share * (1.0 - w) + b.velocity_share * w,
         }
     }
@@ -299,7 +302,8 @@ pub fn sample_joint_path<const G: usize>(
         let kin = state.kinematics();
         point.q = q;
         point.dq = joint_rate(chain, kin.jacobian_body(), &twist).ok_or_else(singular)?;
-        point.velocity_share = velocity_share(chain_sigma_min(chain, kin.jacobian_body()));
+        point.sigma_min = chain_sigma_min(chain, kin.jacobian_body());
+        point.velocity_share = velocity_share(point.sigma_min);
     }
     // q'' by central differences of q' (one-sided at the ends).
     let h = 1.0 / n as f64;
