@@ -117,7 +117,8 @@ impl Scenario {
     fn timing_of(&self, controller: &Controller) -> PlannedTiming {
         let (_, timeline) = controller.planned_timeline(&self.scene.arm_start_q);
         let durations = controller.planned_durations(&self.scene.arm_start_q);
-        PlannedTiming { timeline, durations, requested: controller.requested_durations() }
+        let tool_aim = controller.tool_aim().map(|a| [a.pitch, a.yaw]);
+        PlannedTiming { timeline, durations, requested: controller.requested_durations(), tool_aim }
     }
 
     /// Total simulated time of the episode (s): the controller's timeline and the settle time.
@@ -149,6 +150,8 @@ pub struct PlannedTiming {
     pub durations: [f64; 6],
     /// PreGrasp … Retreat as asked for (s).
     pub requested: [f64; 6],
+    /// Each arm's tool pitch and yaw (rad) as the plan chose them.
+    pub tool_aim: [[f64; 2]; 2],
 }
 
 /// One row of the time series: what the controller read and what it wrote.
@@ -232,6 +235,10 @@ pub struct Summary {
     /// 3600 / `cycle_time_s`.
     #[serde(default)]
     pub picks_per_hour: Option<f64>,
+    /// Each arm's tool pitch and yaw as the plan chose them (rad; `[arm][pitch, yaw]`): the
+    /// configured pitch, another for reach or conditioning, a yaw toward the push for reach.
+    #[serde(default)]
+    pub tool_aim_rad: Option<[[f64; 2]; 2]>,
 }
 
 impl Summary {
@@ -463,6 +470,7 @@ fn summarize(samples: &[Sample], scenario: &Scenario, planned: Option<&PlannedTi
         phase_stretch: stretch,
         cycle_time_s: cycle_time,
         picks_per_hour: cycle_time.map(|t| 3600.0 / t),
+        tool_aim_rad: planned.map(|t| t.tool_aim),
     }
 }
 

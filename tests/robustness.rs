@@ -133,9 +133,11 @@ fn parcels_carried_near_the_wrist_singularity_stay_inside_the_limits() {
 #[test]
 fn long_parcels_by_a_base_are_reached_with_the_tool_turned_toward_the_push() {
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass, com) in [(2, 7.135, [0.0, 0.0, -0.0187]), (80, 4.932, [0.0288, 0.0, 0.0])] {
+    for (index, mass, com, near) in [(2, 7.135, [0.0, 0.0, -0.0187], 1), (80, 4.932, [0.0288, 0.0, 0.0], 0)] {
         let s = thesis_episode(index, mass, com);
         assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        let aim = s.tool_aim_rad.expect("planned");
+        assert!(aim[near][1] > 0.0 && aim[1 - near][1] == 0.0, "episode {index}: [pitch, yaw] {aim:?}");
         assert!(s.velocity_stop.is_none() && s.final_position_error_m < 0.005, "episode {index}: {} m, {:?}", s.final_position_error_m, s.velocity_stop);
         let mut sc = envelope.scenario(&envelope.draw(1, index));
         sc.controller.max_tool_yaw = 0.0;
