@@ -468,9 +468,9 @@ pub const FIXES: [Fix; 5] = [
         slug: "conditioned-carry",
         class: "Heavy parcels carried near the wrist singularity",
         mode: "velocity_limit",
-        cause: "the fixed timing took the first tool aim that keeps every phase's duration, whatever the wrist's conditioning along the carry; a heavy parcel \
+        cause: "The fixed timing took the first tool aim that keeps every phase's duration, whatever the wrist's conditioning along the carry; a heavy parcel \
                 turning at lift-off then costs the wrist 1/σ in joint rate and A7 went past its datasheet speed",
-        fix: "of the aims that keep the durations, the first whose carry keeps σ_min ≥ 0.15 (`min_carry_sigma`), else the best conditioned",
+        fix: "Of the aims that keep the durations, the first whose carry keeps σ_min ≥ 0.15 (`min_carry_sigma`), else the best conditioned",
         ablation: "min_carry_sigma = 0.0",
         ablate: |p| p.min_carry_sigma = 0.0,
         test: "heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist",
@@ -481,9 +481,7 @@ pub const FIXES: [Fix; 5] = [
 /// with the fix (`baseline`) and without it (`ablated`, same seed and indices): failures of the
 /// class's mode and in all, and the episodes the fix saves.
 pub fn fixes_section(baseline: &[Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, controller: &str, out: &Path) -> String {
-    let mut md = String::from("## Failure classes of `thesis` and their fixes
-
-");
+    let mut md = String::from("## Failure classes of `thesis` and their fixes\n\n");
     let n = ablated.first().map_or(0, |(_, rows)| rows.len());
     let with: Vec<&Row> = baseline.iter().filter(|r| r.index < n as u64).collect();
     let count = |rows: &[&Row], mode: Option<&str>| rows.iter().filter(|r| !r.outcome.success && mode.is_none_or(|m| r.outcome.failure.as_deref() == Some(m))).count();
@@ -518,7 +516,7 @@ pub fn fixes_section(baseline: &[Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, 
         if lost > 0 {
             let _ = write!(md, ", {lost} the other way");
         }
-        md.push_str(".");
+        md.push('.');
         if let Some(&i) = saved.first() {
             let _ = write!(md, " The first, episode {i}, with the fix: `{}`.", replay_command(&envelope, seed, i, controller));
         }

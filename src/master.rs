@@ -142,7 +142,7 @@ impl Scenario {
     }
 }
 
-/// The phases' durations as timed and as asked for.
+/// What the plan chose: the phases' durations as timed (and as asked for) and the tools' aims.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlannedTiming {
     pub timeline: Timeline,

@@ -91,8 +91,8 @@ impl Controller {
         Ok(Self { plan: Plan::new(params, urdf)?, state: State::default() })
     }
 
-    /// How each arm's tool points: `tool_pitch` in the base's plane, or the first of the
-    /// candidates ([`ToolAim`](super::plan::ToolAim)) with which the arm reaches the whole task.
+    /// How each arm's tool points, as the plan chose it for reach and the carry's conditioning
+    /// ([`ToolAim`](super::plan::ToolAim), [`Plan::new`](super::plan::Plan::new)).
     pub fn tool_aim(&self) -> [super::plan::ToolAim; 2] {
         self.plan.tool_aim
     }

@@ -164,7 +164,7 @@ impl Plan {
                 match candidate {
                     Ok((q, arm_paths)) => {
                         let (score, as_asked) = plan.timed_score(&arm_paths);
-                        let sigma = arm_paths.carry_points.iter().map(|p| p.sigma_min).fold(f64::INFINITY, f64::min);
+                        let sigma = arm_paths.carry_sigma_min();
                         if as_asked && best_asked.as_ref().is_none_or(|b| sigma > b.0) {
                             best_asked = Some((sigma, aim, q, arm_paths));
                         }
@@ -506,6 +506,13 @@ struct ArmPaths {
     carry_points: [PathPoint; CARRY_GRID + 1],
 }
 
+impl ArmPaths {
+    /// The smallest singular value of the chain's Jacobian along the carry.
+    fn carry_sigma_min(&self) -> f64 {
+        self.carry_points.iter().map(|p| p.sigma_min).fold(f64::INFINITY, f64::min)
+    }
+}
+
 fn rot_z_pi() -> Matrix3<f64> {
     Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0)
 }
@@ -567,7 +574,7 @@ mod tests {
         let carry_sigma = |aim: ToolAim| {
             let q = plan.check_reach(1, aim).unwrap();
             let paths = plan.arm_paths(1, aim, &q).unwrap();
-            (paths.carry_points.iter().map(|p| p.sigma_min).fold(f64::INFINITY, f64::min), plan.timed_score(&paths).1)
+            (paths.carry_sigma_min(), plan.timed_score(&paths).1)
         };
         let first = ToolAim { pitch: 1.2, yaw: 0.0 };
         let (sigma, as_asked) = carry_sigma(first);
@@ -756,6 +763,3 @@ mod timing_tests {
         assert_eq!(p.validate().unwrap_err().parameter(), "limits.velocity_fraction");
     }
 }
-
-
-
