@@ -171,3 +171,27 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
         assert!(s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
     }
 }
+
+/// The observer's turn of a held parcel. Through the nominal camera (30 Hz, 2 steps late, 2 mm
+/// and 1° of noise) the spin loop's rate, a difference of the low-passed orientation, saw
+/// each sample's noise as a turn of some 0.3 rad/s, and its moment (3ω I θ̇) shook the wrists:
+/// 111 of the first 200 `thesis` parcels through these sensors stopped with A7 past its
+/// datasheet speed. Now the estimate turns with the tools between samples (28 stopped) and the
+/// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
+/// 0.06 s (6 stopped; these two at 1.52× and 1.13× with the 0.06 s correction).
+#[test]
+fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
+    use parcel_lift::sensors::SensorNoise;
+    let mut envelope = Envelope::load("thesis").expect("built in");
+    envelope.sensor_noise = SensorNoise::Nominal;
+    for (index, mass) in [(57, 5.771), (68, 3.412)] {
+        let draw = envelope.draw(1, index);
+        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+        let mut sc = envelope.scenario(&draw);
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        sc.controller.perception.turn_time_constant = sc.controller.perception.filter_time_constant;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", s.velocity_stop);
+    }
+}

@@ -297,6 +297,7 @@ pub static PORTS: &[Port] = &[
     real!(param "failure.drop_distance", SCALAR, Some("m"), "The parcel counts as dropped this far below its reference", |d, _| d.params.failure.drop_distance),
     real!(param "failure.place_tolerance", SCALAR, Some("m"), "At the end the parcel must be this close to the place position", |d, _| d.params.failure.place_tolerance),
     real!(param "perception.filter_time_constant", SCALAR, Some("s"), "Time constant of the observer's low-pass on the sampled parcel pose; 0: each sample as it is", |d, _| d.params.perception.filter_time_constant),
+    real!(param "perception.turn_time_constant", SCALAR, Some("s"), "Time constant of the observer's low-pass on a held parcel's orientation in the grip's frame (it turns with the tools between samples); 0: each sample as it is", |d, _| d.params.perception.turn_time_constant),
     real!(param "perception.latency", SCALAR, Some("s"), "Believed delay of the parcel pose, compensated while the parcel is held (at most 15 control steps)", |d, _| d.params.perception.latency),
     real!(param "control_step", SCALAR, Some("s"), "Nominal control step (the FMU takes each step's size from fmi2DoStep)", |d, _| d.params.control_step),
     real!(param "limits.velocity_fraction", SCALAR, None, "Fraction of the datasheet joint velocity the fixed timing's quintics may use", |d, _| d.params.limits.velocity_fraction),

@@ -173,9 +173,9 @@ impl Controller {
         let tips = models.map(|m| crate::model::se3::translation(m.kinematics().pose_world()));
 
         // Perception: the parcel's pose from the sensor, followed with the fingertips while held.
-        let midpoint = 0.5 * (tips[0] + tips[1]);
         let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Release);
-        let observed = s.observer.observe(&p.perception, inputs, &midpoint, held_now, h);
+        let tool_poses = models.map(|m| *m.kinematics().pose_world());
+        let observed = s.observer.observe(&p.perception, inputs, &tool_poses, held_now, h);
         let inputs = &observed;
 
         // Supervisor: the schedule's phase; a new phase starts each arm's segment where it is.

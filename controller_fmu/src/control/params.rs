@@ -176,6 +176,7 @@ impl Params {
             ("failure.place_tolerance", &[self.failure.place_tolerance], Bound::Positive),
             ("control_step", &[self.control_step], Bound::Positive),
             ("perception.filter_time_constant", &[self.perception.filter_time_constant], Bound::NonNegative),
+            ("perception.turn_time_constant", &[self.perception.turn_time_constant], Bound::NonNegative),
             ("perception.latency", &[self.perception.latency], Bound::NonNegative),
             ("limits.velocity_fraction", &[self.limits.velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_velocity_fraction", &[self.limits.fastest_velocity_fraction], Bound::UnitIntervalOpen),
