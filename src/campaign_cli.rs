@@ -247,27 +247,28 @@ pub fn report(args: CampaignReportArgs) -> Result<()> {
         let text = std::fs::read_to_string(out.join("episodes.csv")).context("episodes.csv")?;
         Ok((s, text.lines().skip(1).filter_map(crate::campaign::Row::parse_csv).collect(), c))
     };
-    let mut thesis_rows = Vec::new();
+    let mut baselines = Vec::new();
     for source in ["thesis", "envelopes/thesis-limits-report.toml", "warehouse", "envelopes/warehouse-limits-report.toml"] {
         let (s, rows, c) = run(Envelope::load(source)?, args.count)?;
         let name = &c.envelope.name;
         write_figures(&fig_dir, &format!("{name}-"), &rows)?;
         md += &section(&rows, &s, &c.envelope, args.seed, "##", [format!("{fig_rel}/{name}-outcomes.png").as_str(), format!("{fig_rel}/{name}-margins.png").as_str()]);
-        if source == "thesis" {
-            thesis_rows = rows;
+        if !source.ends_with(".toml") {
+            baselines.push((c.envelope.name.clone(), rows));
         }
     }
-    // Each fix against a `thesis` failure class taken out on its own.
+    // Each fix against a failure class taken out on its own.
     let n = args.ablation_count.min(args.count);
     if n > 0 {
         let mut ablated = Vec::new();
         for fix in &crate::campaign_report::FIXES {
-            let mut envelope = Envelope::load("thesis")?;
+            let mut envelope = Envelope::load(fix.envelope)?;
             (fix.ablate)(&mut envelope.base.controller);
-            envelope.name = format!("thesis-without-{}", fix.slug);
+            envelope.name = format!("{}-without-{}", fix.envelope, fix.slug);
             ablated.push((fix, run(envelope, n)?.1));
         }
-        md += &crate::campaign_report::fixes_section(&thesis_rows, &ablated, args.seed, controller, &args.out);
+        let baseline = |name: &str| baselines.iter().find(|(n, _)| n == name).map_or(&[][..], |(_, rows)| rows.as_slice());
+        md += &crate::campaign_report::fixes_section(baseline, &ablated, args.seed, controller, &args.out);
     }
     std::fs::write(&args.report, md).with_context(|| format!("cannot write {}", args.report.display()))?;
     println!("wrote {}", args.report.display());

@@ -404,7 +404,9 @@ fn velocity_stops(rows: &[Row]) -> String {
 /// A fix the controller carries against one failure class of the `thesis` campaign, and the
 /// setting that takes it out again for the ablation.
 pub struct Fix {
-    /// Folder suffix of the ablation's campaign: `thesis-without-<slug>`.
+    /// The built-in envelope whose failure class it is.
+    pub envelope: &'static str,
+    /// Folder suffix of the ablation's campaign: `<envelope>-without-<slug>`.
     pub slug: &'static str,
     pub class: &'static str,
     /// The failure mode the class ended in.
@@ -418,9 +420,10 @@ pub struct Fix {
     pub test: &'static str,
 }
 
-/// The fixes against the `thesis` campaign's failure classes, in the order they were found.
-pub const FIXES: [Fix; 5] = [
+/// The fixes against the campaigns' failure classes, in the order they were found.
+pub const FIXES: [Fix; 7] = [
     Fix {
+        envelope: "thesis",
         slug: "wrist-levelling",
         class: "Parcels turned about the grasp axis at lift-off",
         mode: "velocity_limit",
@@ -432,6 +435,7 @@ pub const FIXES: [Fix; 5] = [
         test: "a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits",
     },
     Fix {
+        envelope: "thesis",
         slug: "pitch-levelling",
         class: "Parcels heavier at one fingertip",
         mode: "missed_target",
@@ -443,6 +447,7 @@ pub const FIXES: [Fix; 5] = [
         test: "a_parcel_heavier_at_one_fingertip_is_levelled_and_placed",
     },
     Fix {
+        envelope: "thesis",
         slug: "tool-yaw",
         class: "Long parcels by a base",
         mode: "unreachable",
@@ -454,6 +459,7 @@ pub const FIXES: [Fix; 5] = [
         test: "long_parcels_by_a_base_are_reached_with_the_tool_turned_toward_the_push",
     },
     Fix {
+        envelope: "thesis",
         slug: "unilateral-force",
         class: "Wrists whipped as the release lets go",
         mode: "velocity_limit",
@@ -465,6 +471,7 @@ pub const FIXES: [Fix; 5] = [
         test: "a_released_parcel_does_not_whip_the_wrist_as_the_contact_lets_go",
     },
     Fix {
+        envelope: "thesis",
         slug: "conditioned-carry",
         class: "Heavy parcels carried near the wrist singularity",
         mode: "velocity_limit",
@@ -475,28 +482,54 @@ pub const FIXES: [Fix; 5] = [
         ablate: |p| p.min_carry_sigma = 0.0,
         test: "heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist",
     },
+    Fix {
+        envelope: "thesis",
+        slug: "estimate-prior",
+        class: "Heavy parcels lagging their lift",
+        mode: "velocity_limit",
+        cause: "The estimate started from 0 kg at lift-off, so the arms' model carried none of the parcel's weight until the filter caught up; a heavy \
+                parcel lagged its lift (12 mm in 0.16 s for 5.6 kg) and the arms' catch-up drove A4 or A1 past its datasheet speed",
+        fix: "The filter starts from a prior, `estimator.prior_mass_kg` = 4 kg, the middle of what the cell lifts",
+        ablation: "estimator.prior_mass_kg = 0.0",
+        ablate: |p| p.estimator.prior_mass_kg = 0.0,
+        test: "a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "carry-margin",
+        class: "Fastest carries overshooting the velocity bound",
+        mode: "velocity_limit",
+        cause: "TOPP-RA rides the velocity bound from the lift on; a parcel still settling between the fingertips disturbs the tracking, and A4 overshot \
+                the reference's 92 % of its datasheet speed by more than 8 %",
+        fix: "The `fastest` carry is timed for 85 % of the datasheet speeds (`limits.fastest_carry_velocity_fraction`), the other moves keep 92 %",
+        ablation: "limits.fastest_carry_velocity_fraction = 0.92",
+        ablate: |p| p.limits.fastest_carry_velocity_fraction = p.limits.fastest_velocity_fraction,
+        test: "a_fastest_carry_keeps_a_margin_for_the_tracking",
+    },
 ];
 
-/// The failure-class section: for each of [`FIXES`], the `thesis` campaign's first episodes
-/// with the fix (`baseline`) and without it (`ablated`, same seed and indices): failures of the
+/// The failure-class section: for each of [`FIXES`], its envelope's first episodes with the
+/// fix (`baseline(envelope)`) and without it (`ablated`, same seed and indices): failures of the
 /// class's mode and in all, and the episodes the fix saves.
-pub fn fixes_section(baseline: &[Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, controller: &str, out: &Path) -> String {
-    let mut md = String::from("## Failure classes of `thesis` and their fixes\n\n");
+pub fn fixes_section<'a>(baseline: impl Fn(&str) -> &'a [Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, controller: &str, out: &Path) -> String {
+    let mut md = String::from("## Failure classes and their fixes\n\n");
     let n = ablated.first().map_or(0, |(_, rows)| rows.len());
-    let with: Vec<&Row> = baseline.iter().filter(|r| r.index < n as u64).collect();
+    let with = |fix: &Fix| -> Vec<&'a Row> { baseline(fix.envelope).iter().filter(|r| r.index < n as u64).collect() };
     let count = |rows: &[&Row], mode: Option<&str>| rows.iter().filter(|r| !r.outcome.success && mode.is_none_or(|m| r.outcome.failure.as_deref() == Some(m))).count();
     let _ = writeln!(
         md,
-        "Each fix below is taken out on its own (its setting under `[base.controller]` in a copy of `envelopes/thesis.toml`) and the envelope's first {n} episodes rerun \
-         with seed {seed}: the rows are in `{}/thesis-without-<fix>/`. The failures of the class's mode and in all, with the fix and without:\n",
+        "Each fix below is taken out on its own (its setting under `[base.controller]` in a copy of its envelope's `envelopes/<envelope>.toml`) and the envelope's \
+         first {n} episodes rerun with seed {seed}: the rows are in `{}/<envelope>-without-<fix>/`. The failures of the class's mode and in all, with the fix and \
+         without:\n",
         out.display()
     );
-    let _ = writeln!(md, "| class | mode | with the fix | without | all failures with | without | setting that takes it out |\n|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| envelope | class | mode | with the fix | without | all failures with | without | setting that takes it out |\n|---|---|---|---|---|---|---|---|");
     for (fix, rows) in ablated {
-        let without: Vec<&Row> = rows.iter().collect();
+        let (with, without): (Vec<&Row>, Vec<&Row>) = (with(fix), rows.iter().collect());
         let _ = writeln!(
             md,
-            "| {} | `{}` | {} | {} | {} | {} | `{}` |",
+            "| `{}` | {} | `{}` | {} | {} | {} | {} | `{}` |",
+            fix.envelope,
             fix.class,
             fix.mode,
             count(&with, Some(fix.mode)),
@@ -507,9 +540,10 @@ pub fn fixes_section(baseline: &[Row], ablated: &[(&Fix, Vec<Row>)], seed: u64, 
         );
     }
     md.push('\n');
-    let envelope = Envelope::load("thesis").expect("built in");
     for (fix, rows) in ablated {
-        let _ = writeln!(md, "### {}\n\n**Cause.** {}.\n\n**Fix.** {}.\n", fix.class, fix.cause, fix.fix);
+        let envelope = Envelope::load(fix.envelope).expect("built in");
+        let with = with(fix);
+        let _ = writeln!(md, "### {} (`{}`)\n\n**Cause.** {}.\n\n**Fix.** {}.\n", fix.class, fix.envelope, fix.cause, fix.fix);
         let saved: Vec<u64> = rows.iter().filter(|r| !r.outcome.success && with.iter().any(|w| w.index == r.index && w.outcome.success)).map(|r| r.index).collect();
         let lost: usize = rows.iter().filter(|r| r.outcome.success && with.iter().any(|w| w.index == r.index && !w.outcome.success)).count();
         let _ = write!(md, "**Ablation** (`{}`): {} of the {n} episodes fail without the fix and succeed with it", fix.ablation, saved.len());
@@ -562,8 +596,8 @@ mod tests {
         let without = vec![row(0, Some("unreachable")), row(1, Some("unreachable")), row(2, None)];
         let fix = &FIXES[2];
         assert_eq!(fix.mode, "unreachable");
-        let md = fixes_section(&with, &[(fix, without)], 1, "native", Path::new("out/campaign"));
-        assert!(md.contains(&format!("| {} | `unreachable` | 1 | 2 | 1 | 2 | `max_tool_yaw = 0.0` |", fix.class)), "{md}");
+        let md = fixes_section(|_| &with, &[(fix, without)], 1, "native", Path::new("out/campaign"));
+        assert!(md.contains(&format!("| `thesis` | {} | `unreachable` | 1 | 2 | 1 | 2 | `max_tool_yaw = 0.0` |", fix.class)), "{md}");
         assert!(md.contains("1 of the 3 episodes fail without the fix and succeed with it") && md.contains("--replay 0 "), "{md}");
     }
 

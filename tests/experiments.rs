@@ -260,14 +260,15 @@ fn a_killed_run_resumes_to_the_same_files_as_an_uninterrupted_one_with_other_job
 }
 
 #[test]
-fn the_first_failing_masses_are_21_and_22_kg() {
-    // Table 4.3 extended upward fails first at 21 kg (0.2 m) and 22 kg (0.3 m) since the squeeze
-    // is capped at what the arms' torques can push (issue 15; 19 and 19 kg before, when the slip
+fn the_first_failing_masses_are_21_kg_for_both_sizes() {
+    // Table 4.3 extended upward fails first at 21 kg (0.2 m and 0.3 m; the 0.3 m parcel slips
+    // 30.2 mm against the 30 mm bound since the estimate starts from a 4 kg prior, at 22 kg from
+    // 0 kg) since the squeeze is capped at what the arms' torques can push (issue 15; 19 and 19 kg before, when the slip
     // loop's squeeze saturated the wrists; 12, 12 and 14 kg before issue 13's timing, outside
     // the velocity limits). The pair on each side of each limit (the search below them, 8 kg up,
     // is `experiment table-4.3-extended`).
     let v = [Variant::GRID[0]];
-    let pairs = [(0.2, 20.0), (0.3, 21.0)];
+    let pairs = [(0.2, 20.0), (0.3, 20.0)];
     let cells: Vec<ex::Cell> = pairs
         .iter()
         .flat_map(|&(size, ok)| [ok, ok + 1.0].map(|mass| ex::Cell { mass, size, com: [0.0; 3], start_x: 0.0, duration: 2.0, thesis_success: false }))

@@ -195,3 +195,41 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
         assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", s.velocity_stop);
     }
 }
+
+/// The estimate's prior. From 0 kg at lift-off the arms carry none of a heavy parcel's weight
+/// in their model until the filter catches up; the parcel lags its lift (12 mm in 0.16 s for
+/// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (here A1 at 1.009×
+/// and A4 at 1.003×). From `estimator.prior_mass_kg` = 4 kg the first 400 episodes lose these
+/// two and no other.
+#[test]
+fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
+    for (index, mass, com) in [(290, 6.457, [0.0, 0.0070, 0.0]), (345, 7.362, [0.0300, 0.0, 0.0])] {
+        let s = thesis_episode(index, mass, com);
+        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        let envelope = Envelope::load("thesis").expect("built in");
+        let mut sc = envelope.scenario(&envelope.draw(1, index));
+        sc.controller.estimator.prior_mass_kg = 0.0;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.is_some(), "episode {index} from 0 kg: {:?}", s.failure);
+    }
+}
+
+/// The `fastest` carry's velocity margin. TOPP-RA rides the velocity bound from the lift on;
+/// a parcel still settling between the fingertips (5–6 kg, CoM 5 cm off) disturbs the tracking,
+/// and A4 overshot the reference's 92 % by more than 8 %. Timed for 85 % it stays inside.
+#[test]
+fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
+    use controller_fmu::control::timing::TimingMode;
+    let envelope = Envelope::load("thesis").expect("built in");
+    for (index, mass) in [(4, 5.634), (11, 5.089)] {
+        let draw = envelope.draw(1, index);
+        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+        let mut sc = envelope.scenario(&draw);
+        sc.controller.trajectory.timing = TimingMode::Fastest;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        sc.controller.limits.fastest_carry_velocity_fraction = sc.controller.limits.fastest_velocity_fraction;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4"), "episode {index} at 92 %: {:?}", s.velocity_stop);
+    }
+}

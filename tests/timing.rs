@@ -51,9 +51,12 @@ fn fastest_picks_the_default_parcel_in_about_four_seconds_inside_every_limit() {
     assert!(s.success && s.velocity_stop.is_none(), "{s:#?}");
     let cycle = s.cycle_time_s.expect("released and clear");
     // 3.971 s while the force integral could pull the fingertips off the faces at the end of
-    // the release (`hybrid.unilateral_force = false`); now the retreat clears them, 38 ms later.
-    assert!(cycle <= 4.01, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
-    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 4.01);
+    // the release (`hybrid.unilateral_force = false`), 4.008 s since the retreat clears them;
+    // 4.087 s with the carry timed for 85 % of the datasheet speeds instead of 92 %
+    // (`limits.fastest_carry_velocity_fraction`), which took the `fastest` carries that stop at
+    // a velocity limit from 19.5 % of 200 `thesis` parcels to 5 %.
+    assert!(cycle <= 4.09, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
+    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 4.09);
     assert!(velocity_ratio(&e) < 1.0 && !s.torque_limit_exceeded, "{:?} {:?}", s.max_joint_velocity_rad_s, s.max_joint_torque_nm);
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "{:?}", s.torque_saturated_s);
     let tau = torque_limits();

@@ -194,6 +194,7 @@ impl Controller {
             }
             if next == Phase::Carry {
                 s.grip = GripState::at_lift_off(inputs, &tips);
+                s.estimator.mass_arm = [0.5 * p.estimator.prior_mass_kg; 2];
             }
             s.supervisor.phase = next;
         }

@@ -63,6 +63,11 @@ pub struct EstimatorParams {
     /// 240 Hz the normal forces then oscillate at the Nyquist rate (measured: 5 kg, 0.2 m,
     /// 2 s: contact lost 0.6 s into the carry with it, success without).
     pub payload_inertia: bool,
+    /// The estimate at lift-off (kg), from which the filter adapts; the thesis starts from 0.
+    /// Until the filter has caught up, the arms carry the prior's weight in their model: from 0
+    /// a heavy parcel lagged its lift by 12 mm and the arms' catch-up took A4 past its datasheet
+    /// speed. The default is the middle of what the cell lifts (`squeeze_mass_kg` = 8 kg the most).
+    pub prior_mass_kg: f64,
 }
 
 impl Default for EstimatorParams {
@@ -74,6 +79,7 @@ impl Default for EstimatorParams {
             combination: EstimateCombination::Mean,
             min_regressor: 0.5,
             payload_inertia: false,
+            prior_mass_kg: 4.0,
         }
     }
 }

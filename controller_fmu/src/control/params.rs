@@ -98,11 +98,12 @@ impl Default for Params {
 
 impl Params {
     /// The thesis's controller as printed: the gains of §4.2.1, no Coriolis, eq. 3.4 as printed
-    /// (×μ), the estimate in both M̂ and ĝ (eqs. 3.40–3.41).
+    /// (×μ), the estimate in both M̂ and ĝ (eqs. 3.40–3.41), starting from 0 kg.
     pub fn thesis() -> Self {
         let mut p = Self { coriolis: false, hybrid: HybridGains::THESIS, ..Self::default() };
         p.force_closure.eq34 = Eq34Form::Thesis;
         p.estimator.payload_inertia = true;
+        p.estimator.prior_mass_kg = 0.0;
         p
     }
 
@@ -164,6 +165,7 @@ impl Params {
             ("trajectory.sine_x_periods", &[t.sine_x_periods], Bound::Finite),
             ("estimator.filter_gain", &[self.estimator.filter_gain], Bound::UnitInterval),
             ("estimator.min_regressor", &[self.estimator.min_regressor], Bound::NonNegative),
+            ("estimator.prior_mass_kg", &[self.estimator.prior_mass_kg], Bound::NonNegative),
             ("schedule.pregrasp_duration", &[s.pregrasp_duration], Bound::Positive),
             ("schedule.approach_duration", &[s.approach_duration], Bound::Positive),
             ("schedule.squeeze_duration", &[s.squeeze_duration], Bound::Positive),
@@ -180,6 +182,7 @@ impl Params {
             ("perception.latency", &[self.perception.latency], Bound::NonNegative),
             ("limits.velocity_fraction", &[self.limits.velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_velocity_fraction", &[self.limits.fastest_velocity_fraction], Bound::UnitIntervalOpen),
+            ("limits.fastest_carry_velocity_fraction", &[self.limits.fastest_carry_velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.acceleration", &self.limits.acceleration, Bound::Positive),
             ("limits.jerk", &self.limits.jerk, Bound::Positive),
             ("limits.torque_fraction", &[self.limits.torque_fraction], Bound::UnitIntervalOpen),

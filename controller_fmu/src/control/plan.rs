@@ -9,7 +9,7 @@ use super::force_closure::required_internal_force;
 use super::params::{ParamError, Params};
 use super::supervisor::Timeline;
 use super::timing::{
-    CARRY_GRID, CarryPath, FingertipPath, JointBounds, force_phase_min_durations, JointMove, LINE_GRID, PathLoad, PathPoint, PathProfile, StraightLine, TimingMode, friction_acceleration_bound,
+    CARRY_GRID, CarryPath, FingertipPath, JointBounds, force_phase_min_durations, JointMove, LINE_GRID, PathLoad, PathPoint, PathProfile, StraightLine, TimingLimits, TimingMode, friction_acceleration_bound,
     joint_segment, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
     time_optimal_profile,
 };
@@ -282,7 +282,9 @@ impl Plan {
             }
             TimingMode::Fastest => {
                 let points = [paths[0].carry_points, paths[1].carry_points];
-                let profile = time_optimal_profile(&p, &points, &self.bounds, friction).map_err(|e| ParamError::Unreachable {
+                let limits = TimingLimits { fastest_velocity_fraction: p.limits.fastest_carry_velocity_fraction, ..p.limits };
+                let bounds = JointBounds::new(&self.models[0], &limits, TimingMode::Fastest);
+                let profile = time_optimal_profile(&p, &points, &bounds, friction).map_err(|e| ParamError::Unreachable {
                     parameter: "trajectory.timing",
                     arm: 1,
                     what: "carry",
