@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 7] = [
+pub const FIXES: [Fix; 8] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -493,6 +493,18 @@ pub const FIXES: [Fix; 7] = [
         ablation: "estimator.prior_mass_kg = 0.0",
         ablate: |p| p.estimator.prior_mass_kg = 0.0,
         test: "a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift",
+    },
+    Fix {
+        envelope: "thesis",
+        slug: "retreat-retiming",
+        class: "Retreats near the wrist singularity",
+        mode: "velocity_limit",
+        cause: "The plan timed the retreat from the place pose; the release lowers the parcel onto the floor, levels it and lets the wrists' deflection \
+                fade, and near the wrist singularity the retreat from where it left the tool ran A4 past its datasheet speed on a plan at 95 %",
+        fix: "The retreat is timed again where it starts and lengthened where it must be (`schedule.retime_retreat`)",
+        ablation: "schedule.retime_retreat = false",
+        ablate: |p| p.schedule.retime_retreat = false,
+        test: "a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool",
     },
     Fix {
         envelope: "warehouse",

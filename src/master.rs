@@ -314,12 +314,18 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
         _ => scenario.planned_timing(),
     };
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
+    // The controller lengthens its retreat if the release left a tool where the planned one
+    // would break a limit: up to another planned retreat's worth of steps while it retreats.
+    let retreat_steps = planned.map_or(0, |t| (t.durations[5] / h).ceil() as usize);
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
     let limits = velocity_limits();
     let mut stop = None;
-    for _ in 0..=steps {
+    for k in 0.. {
+        if k > steps && !(outputs.phase == Phase::Retreat && k <= steps + retreat_steps) {
+            break;
+        }
         let sensors = plant.sense();
         let inputs = sensor_model.inputs(&sensors);
         backend.step(&inputs, h, &mut outputs).context("controller step")?;

@@ -233,3 +233,21 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
         assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4"), "episode {index} at 92 %: {:?}", s.velocity_stop);
     }
 }
+
+/// The retreat timed from where the release left the tools. The plan times the retreat from
+/// the place pose; the release lowers the parcel onto the floor, levels it and lets the wrists'
+/// deflection fade, and near the wrist singularity (σ_min 0.09 here) the retreat from there ran
+/// A4 to 1.0005× (191) and 1.0003× (880) its datasheet speed on a plan at 95 %. Now the retreat
+/// is timed again at its start and lengthened where it must be (`schedule.retime_retreat`).
+#[test]
+fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool() {
+    let envelope = Envelope::load("thesis").expect("built in");
+    for (index, mass, com) in [(191, 6.008, [0.0, -0.0842, 0.0]), (880, 7.677, [0.0, -0.0668, 0.0])] {
+        let s = thesis_episode(index, mass, com);
+        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
+        let mut sc = envelope.scenario(&envelope.draw(1, index));
+        sc.controller.schedule.retime_retreat = false;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"), "episode {index} as planned: {:?}", s.velocity_stop);
+    }
+}

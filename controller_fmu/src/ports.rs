@@ -294,6 +294,7 @@ pub static PORTS: &[Port] = &[
     real!(param "schedule.retreat_duration", SCALAR, Some("s"), "Move away from the placed parcel", |d, _| d.params.schedule.retreat_duration),
     real!(param "schedule.clearance", SCALAR, Some("m"), "Fingertip surface to parcel face at pre-grasp and retreat", |d, _| d.params.schedule.clearance),
     real!(param "schedule.contact_gap", SCALAR, Some("m"), "Fingertip surface to parcel face at the end of the approach", |d, _| d.params.schedule.contact_gap),
+    boolean!(param "schedule.retime_retreat", SCALAR, "Time the retreat again from where the release left the tools, lengthened if the planned one would break a bound", |d, _| d.params.schedule.retime_retreat),
     real!(param "failure.max_slip", SCALAR, Some("m"), "Largest allowed slip of the parcel relative to the fingertips", |d, _| d.params.failure.max_slip),
     real!(param "failure.drop_distance", SCALAR, Some("m"), "The parcel counts as dropped this far below its reference", |d, _| d.params.failure.drop_distance),
     real!(param "failure.place_tolerance", SCALAR, Some("m"), "At the end the parcel must be this close to the place position", |d, _| d.params.failure.place_tolerance),

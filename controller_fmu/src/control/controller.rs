@@ -196,8 +196,16 @@ impl Controller {
                 s.grip = GripState::at_lift_off(inputs, &tips);
                 s.estimator.mass_arm = [0.5 * p.estimator.prior_mass_kg; 2];
             }
+            if next == Phase::Retreat && p.schedule.retime_retreat {
+                // The plan timed the retreat from the place pose, but the release leaves each tool
+                // where its contact let go (lowered, levelled, deflected); near the wrist
+                // singularity that turns the joint rates by several percent.
+                let shortest = (0..2).filter_map(|arm| plan.retreat_min_duration(arm, models[arm].kinematics().pose_world(), &q[arm])).fold(0.0, f64::max);
+                s.timeline.lengthen(Phase::Retreat, shortest);
+            }
             s.supervisor.phase = next;
         }
+        let timeline = s.timeline;
         let phase = s.supervisor.phase;
         let carrying = phase == Phase::Carry;
         // The share of the parcel the fingertips carry: whole in the carry, ramped down over the

@@ -371,6 +371,25 @@ impl Plan {
         }
     }
 
+    /// Where `arm`'s retreat from `start` goes: straight back along the push to the clearance
+    /// off the placed parcel's face, the tool's orientation and height kept.
+    pub fn retreat_goal(&self, arm: usize, start: &Matrix4<f64>) -> Matrix4<f64> {
+        let mut goal = self.fingertip_target(arm, self.params.trajectory.place, self.params.schedule.clearance, self.tool_aim[arm]);
+        goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(start));
+        goal[(1, 3)] = start[(1, 3)];
+        goal[(2, 3)] = start[(2, 3)];
+        goal
+    }
+
+    /// The shortest quintic of `arm`'s retreat from the fingertip pose `start` at joint
+    /// configuration `q` inside [`Plan::bounds`] (s); `None` if its path is out of reach.
+    pub fn retreat_min_duration(&self, arm: usize, start: &Matrix4<f64>, q: &SVector<f64, 7>) -> Option<f64> {
+        let line = StraightLine { start: *start, goal: self.retreat_goal(arm, start) };
+        let (model, locked) = (&self.models[arm], &self.models_locked[arm]);
+        let points = sample_joint_path::<{ LINE_GRID + 1 }>(model, locked, self.params.chain, &line, q, &PathLoad::NONE, arm, "trajectory.place", "retreat").ok()?;
+        quintic_min_duration(&points, &self.bounds).ok()
+    }
+
     /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
     /// `gap` away from the parcel face and the tool aimed by `aim`.
     pub fn fingertip_target(&self, arm: usize, parcel: [f64; 3], gap: f64, aim: ToolAim) -> Matrix4<f64> {

@@ -101,14 +101,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
     let (sched, traj) = (&p.schedule, &p.trajectory);
     let aim = plan.tool_aim[arm];
     // Away from the placed parcel, translation only: the tool keeps its orientation.
-    let retreat = |duration: f64| {
-        let start = segment.start;
-        let mut goal = plan.fingertip_target(arm, traj.place, sched.clearance, aim);
-        goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(&start));
-        goal[(1, 3)] = start[(1, 3)];
-        goal[(2, 3)] = start[(2, 3)];
-        Some(straight_line_target(&start, &goal, since, duration))
-    };
+    let retreat = |duration: f64| Some(straight_line_target(&segment.start, &plan.retreat_goal(arm, &segment.start), since, duration));
     match phase {
         Phase::PreGrasp => None,
         Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, traj.pick, sched.contact_gap, aim), since, duration)),

@@ -29,6 +29,9 @@ pub struct Schedule {
     pub clearance: f64,
     /// Gap between fingertip surface and parcel face at the end of the approach (m).
     pub contact_gap: f64,
+    /// Time the retreat again where the release left the tools, and lengthen it if the
+    /// planned duration would take a joint past its bound from there.
+    pub retime_retreat: bool,
 }
 
 impl Default for Schedule {
@@ -46,6 +49,7 @@ impl Default for Schedule {
             // top edge with the bases at ±0.78 m (A6 and A7 then spun at 4.7 rad/s).
             clearance: 0.10,
             contact_gap: 0.003,
+            retime_retreat: true,
         }
     }
 }
@@ -184,6 +188,15 @@ impl Timeline {
         self.starts[(phase.code() as usize).min(6)]
     }
 
+    /// Make `phase` (PreGrasp … Retreat) last at least `duration` (s), the phases after it later.
+    pub fn lengthen(&mut self, phase: Phase, duration: f64) {
+        let k = phase.code() as usize;
+        let extra = (duration - self.duration(phase)).max(0.0);
+        for start in &mut self.starts[k + 1..] {
+            *start += extra;
+        }
+    }
+
     /// Duration of `phase` (0 for Done and Failed).
     pub fn duration(&self, phase: Phase) -> f64 {
         let k = phase.code() as usize;
@@ -245,6 +258,16 @@ pub fn place_failure(bounds: &FailureBounds, parcel: &[f64; 3], place: &[f64; 3]
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lengthened_phase_delays_the_phases_after_it() {
+        let mut t = Timeline::from_durations(&[2.0, 0.8, 1.0, 3.0, 0.4, 0.6]);
+        t.lengthen(Phase::Retreat, 0.5);
+        assert!((t.duration(Phase::Retreat) - 0.6).abs() < 1e-12, "never shortened");
+        t.lengthen(Phase::Retreat, 0.75);
+        assert!((t.duration(Phase::Retreat) - 0.75).abs() < 1e-12 && (t.start(Phase::Done) - 7.95).abs() < 1e-12, "{:?}", t.starts);
+        assert!((t.start(Phase::Retreat) - 7.2).abs() < 1e-12);
+    }
 
     #[test]
     fn timeline_orders_the_phases() {
