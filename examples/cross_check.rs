@@ -95,7 +95,7 @@ const INPUT_DIGITS: usize = 12;
 fn rounded(inputs: controller_fmu::control::Inputs, t: f64) -> controller_fmu::control::Inputs {
     let mut d = PortData { inputs, ..PortData::default() };
     for p in PORTS.iter().filter(|p| p.causality == Causality::Input) {
-        if let Access::Real { get, set: Some(set) } = p.access {
+        if let Access::Real { get, set: Some(set), .. } = p.access {
             for k in 0..p.shape.count() {
                 let x = get(&d, k);
                 let r: f64 = format!("{x:.*e}", INPUT_DIGITS - 1).parse().expect("a formatted f64 parses");

@@ -46,7 +46,7 @@ pub fn start_inputs(params: &Params) -> Inputs {
     Inputs { parcel_position: params.trajectory.pick, parcel_quat: [1.0, 0.0, 0.0, 0.0], ..Inputs::default() }
 }
 
-pub use fmi2_shell::{Causality, Shape, Variability};
+pub use fmi2_shell::{Causality, RealPlace, Shape, Variability};
 
 /// How to read and write one port's element in [`PortData`].
 pub type Access = fmi2_shell::Access<PortData>;
@@ -102,7 +102,8 @@ macro_rules! real {
             variability: Variability::$v,
             unit: $unit,
             description: $desc,
-            access: Access::Real { get: |$d: &PortData, $k: usize| $place, set: $set },
+            // SAFETY: the macros' places are paths of fields and array elements of PortData.
+            access: Access::Real { get: |$d: &PortData, $k: usize| $place, set: $set, place: Some(unsafe { RealPlace::new(|$d: &PortData, $k: usize| &raw const $place) }) },
         }
     };
 }

@@ -392,7 +392,7 @@ impl<M: Model> Instance<M> {
         let variables = M::variables();
         for (&vr, &x) in vrs.iter().zip(values) {
             let Some(v) = variables.get(vr as usize) else { return self.unknown(F, vr, "a Real variable") };
-            let Access::Real { set, .. } = v.port.access else { return self.unknown(F, vr, "a Real variable") };
+            let Access::Real { .. } = v.port.access else { return self.unknown(F, vr, "a Real variable") };
             // An input is settable in every mode SET allows: the check is for the others only
             // (the master sets the inputs every step).
             if v.causality() != Causality::Input
@@ -400,9 +400,8 @@ impl<M: Model> Instance<M> {
             {
                 return s;
             }
-            if let Some(set) = set {
-                set(self.model.data_mut(), v.index, x);
-            }
+            // A Real without a setter ignores the value.
+            v.set_real(self.model.data_mut(), x);
         }
         fmi2Status::fmi2OK
     }

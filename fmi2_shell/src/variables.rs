@@ -62,7 +62,9 @@ impl Shape {
 
 /// How to read and write one port's element `k` (0-based) in `D`.
 pub enum Access<D: 'static> {
-    Real { get: fn(&D, usize) -> f64, set: Option<fn(&mut D, usize, f64)> },
+    /// A Real; with `place`, [`Variable`] reads and writes it at its offset in `D`, without
+    /// calling `get` or `set` (an indirect call per number was most of the FMI overhead).
+    Real { get: fn(&D, usize) -> f64, set: Option<fn(&mut D, usize, f64)>, place: Option<RealPlace<D>> },
     /// An Integer; `set` returns `false` for a value outside `min..=max` (an enum's codes).
     Integer { get: fn(&D, usize) -> i32, set: Option<fn(&mut D, usize, i32) -> bool>, min: i32, max: i32 },
     Boolean { get: fn(&D, usize) -> bool, set: Option<fn(&mut D, usize, bool)> },
@@ -75,6 +77,27 @@ impl<D> Clone for Access<D> {
     }
 }
 impl<D> Copy for Access<D> {}
+
+/// Where element `k` of a Real port lives in `d`, for its byte offset in `D`.
+pub struct RealPlace<D: 'static>(fn(&D, usize) -> *const f64);
+
+impl<D> Clone for RealPlace<D> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<D> Copy for RealPlace<D> {}
+
+impl<D> RealPlace<D> {
+    /// # Safety
+    /// `place(d, k)` must point to the element in `d` itself, at the same offset for every
+    /// `d`: a path of fields and array elements (`&raw const d.inputs.q[0][k]`), never behind
+    /// a pointer or inside an enum's variant, so that the offset holds an initialised `f64` in
+    /// any `D`. [`flatten`] checks it on `D::default()` against `get` and `set`.
+    pub const unsafe fn new(place: fn(&D, usize) -> *const f64) -> Self {
+        Self(place)
+    }
+}
 
 impl<D> Access<D> {
     /// The FMI type name.
@@ -116,6 +139,8 @@ pub struct Variable<D: 'static> {
     pub index: usize,
     /// The port's description, with the element's name for a vector port.
     pub description: String,
+    /// A Real's byte offset in `D`, from its [`RealPlace`] (checked by [`flatten`]).
+    real_offset: Option<usize>,
 }
 
 impl<D> Variable<D> {
@@ -125,6 +150,10 @@ impl<D> Variable<D> {
 
     /// The value as a Real, if it is one.
     pub fn get_real(&self, d: &D) -> Option<f64> {
+        if let Some(offset) = self.real_offset {
+            // SAFETY: `flatten` checked that an f64 of `D` lies at `offset` (`RealPlace::new`).
+            return Some(unsafe { std::ptr::from_ref(d).byte_add(offset).cast::<f64>().read() });
+        }
         match self.port.access {
             Access::Real { get, .. } => Some(get(d, self.index)),
             _ => None,
@@ -148,8 +177,13 @@ impl<D> Variable<D> {
     /// Write a Real through the table's setter; `false` if the variable is no settable Real.
     /// (This does not check causality: the FMU shell does, before it calls a setter.)
     pub fn set_real(&self, d: &mut D, x: f64) -> bool {
-        match self.port.access {
-            Access::Real { set: Some(set), .. } => {
+        match (self.port.access, self.real_offset) {
+            (Access::Real { set: Some(_), .. }, Some(offset)) => {
+                // SAFETY: as in `get_real`; `set` says the element is writable.
+                unsafe { std::ptr::from_mut(d).byte_add(offset).cast::<f64>().write(x) };
+                true
+            }
+            (Access::Real { set: Some(set), .. }, None) => {
                 set(d, self.index, x);
                 true
             }
@@ -183,11 +217,36 @@ impl<D: Default> Variable<D> {
     }
 }
 
+/// The byte offset in `D` of element `k` of a Real port with a [`RealPlace`], checked on
+/// `D::default()`: inside `D`, aligned, read by `get` and written by `set`.
+///
+/// # Panics
+/// If the place fails a check (a wrong port table).
+fn real_offset<D: Default>(port: &Port<D>, k: usize) -> Option<usize> {
+    let Access::Real { get, set, place: Some(RealPlace(place)) } = port.access else { return None };
+    let mut d = D::default();
+    let offset = place(&d, k).addr().wrapping_sub(std::ptr::from_ref(&d).addr());
+    assert!(
+        offset.checked_add(size_of::<f64>()).is_some_and(|end| end <= size_of::<D>()) && offset % align_of::<f64>() == 0,
+        "{}[{k}]: its place is not an f64 inside the data",
+        port.name
+    );
+    // SAFETY: in bounds and aligned (above); initialised by `RealPlace::new`'s contract.
+    let at = |d: &D| unsafe { std::ptr::from_ref(d).byte_add(offset).cast::<f64>().read() }.to_bits();
+    assert_eq!(at(&d), get(&d, k).to_bits(), "{}[{k}]: its place is not what get reads", port.name);
+    if let Some(set) = set {
+        let probe = f64::from_bits(0x7ff8_dead_beef_0001);
+        set(&mut d, k, probe);
+        assert_eq!(at(&d), probe.to_bits(), "{}[{k}]: its place is not what set writes", port.name);
+    }
+    Some(offset)
+}
+
 /// The scalar variables of `ports`, in value-reference order.
 ///
 /// # Panics
-/// If the table has 2³² variables or more.
-pub fn flatten<D>(ports: &'static [Port<D>]) -> Vec<Variable<D>> {
+/// If the table has 2³² variables or more, or a Real's place is wrong.
+pub fn flatten<D: Default>(ports: &'static [Port<D>]) -> Vec<Variable<D>> {
     let mut out = Vec::new();
     for port in ports {
         for index in 0..port.shape.count() {
@@ -196,7 +255,7 @@ pub fn flatten<D>(ports: &'static [Port<D>]) -> Vec<Variable<D>> {
                 Shape::Array(elements) => (format!("{}[{}]", port.name, index + 1), format!("{} [{}]", port.description, elements[index])),
             };
             let vr = u32::try_from(out.len()).expect("fewer than 2^32 variables");
-            out.push(Variable { name, vr, port, index, description });
+            out.push(Variable { name, vr, port, index, description, real_offset: real_offset(port, index) });
         }
     }
     out

@@ -10,7 +10,7 @@
 
 use std::sync::OnceLock;
 
-use fmi2_shell::{Access, Causality, Port, Shape, Variability, Variable};
+use fmi2_shell::{Access, Causality, Port, RealPlace, Shape, Variability, Variable};
 use plant_api::{N_ARMS, N_JOINTS, SceneSpec, Sensors};
 
 /// Everything the plant FMU's variables read and write.
@@ -54,6 +54,8 @@ macro_rules! real {
             access: Access::Real {
                 get: |$d: &PlantData, $k: usize| $place,
                 set: Some(|$d: &mut PlantData, $k: usize, v: f64| $place = v),
+                // SAFETY: the table's places are paths of fields and array elements of PlantData.
+                place: Some(unsafe { RealPlace::new(|$d: &PlantData, $k: usize| &raw const $place) }),
             },
         }
     };
