@@ -392,12 +392,13 @@ impl<M: Model> Instance<M> {
         let variables = M::variables();
         for (&vr, &x) in vrs.iter().zip(values) {
             let Some(v) = variables.get(vr as usize) else { return self.unknown(F, vr, "a Real variable") };
-            let Access::Real { .. } = v.port.access else { return self.unknown(F, vr, "a Real variable") };
-            // An input is settable in every mode SET allows: the check is for the others only
+            // An input is settable in every mode SET allows: the checks are for the others only
             // (the master sets the inputs every step).
-            if v.causality() != Causality::Input
-                && let Err(s) = self.settable(F, vr, v.causality(), &v.name)
-            {
+            if v.causality() == Causality::Input && v.set_real(self.model.data_mut(), x) {
+                continue;
+            }
+            let Access::Real { .. } = v.port.access else { return self.unknown(F, vr, "a Real variable") };
+            if let Err(s) = self.settable(F, vr, v.causality(), &v.name) {
                 return s;
             }
             // A Real without a setter ignores the value.
