@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 use anyhow::{Context, Result, anyhow, bail};
 use controller_fmu::control::{Controller, Inputs, Outputs, Params};
-use controller_fmu::ports::{Causality, PortData, Variable, variable_named};
+use controller_fmu::ports::{Causality, PortData, RealSlots, Variable, variable_named};
 use fmi::fmi2::Fmi2Error;
 use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common, FmuState, InstanceCS};
@@ -139,10 +139,10 @@ pub struct FmuBackend {
     instance: InstanceCS,
     name: String,
     log: Arc<InstanceLog>,
-    inputs: Vec<&'static Variable>,
+    input_slots: RealSlots,
     input_vrs: Vec<u32>,
     input_values: Vec<f64>,
-    real_outputs: Vec<&'static Variable>,
+    real_output_slots: RealSlots,
     real_output_vrs: Vec<u32>,
     real_output_values: Vec<f64>,
     integer_outputs: Vec<&'static Variable>,
@@ -178,10 +178,10 @@ impl FmuBackend {
             instance,
             name,
             log,
-            inputs: Vec::new(),
+            input_slots: RealSlots::new([]).expect("no variables"),
             input_vrs: Vec::new(),
             input_values: Vec::new(),
-            real_outputs: Vec::new(),
+            real_output_slots: RealSlots::new([]).expect("no variables"),
             real_output_vrs: Vec::new(),
             real_output_values: Vec::new(),
             integer_outputs: Vec::new(),
@@ -202,7 +202,7 @@ impl FmuBackend {
     /// references of the inputs and outputs in the description's order.
     fn set_parameters_and_map_ports(&mut self) -> Result<()> {
         let description = self._import.model_description();
-        let mut parameters = Vec::new();
+        let (mut parameters, mut inputs, mut real_outputs) = (Vec::new(), Vec::new(), Vec::new());
         for v in description.get_model_variables() {
             let known = variable_named(&v.name)
                 .ok_or_else(|| anyhow!("the FMU's variable {} is not in this build's port table", v.name))?;
@@ -212,8 +212,8 @@ impl FmuBackend {
             }
             match (&v.causality, &v.elem) {
                 (XmlCausality::Parameter, _) => parameters.push(known),
-                (XmlCausality::Input, ScalarVariableElement::Real(_)) => self.inputs.push(known),
-                (XmlCausality::Output, ScalarVariableElement::Real(_)) => self.real_outputs.push(known),
+                (XmlCausality::Input, ScalarVariableElement::Real(_)) => inputs.push(known),
+                (XmlCausality::Output, ScalarVariableElement::Real(_)) => real_outputs.push(known),
                 (XmlCausality::Output, ScalarVariableElement::Integer(_)) => self.integer_outputs.push(known),
                 (c, _) => bail!("the FMU's variable {} ({c:?}) is not one the backend knows", v.name),
             }
@@ -231,10 +231,13 @@ impl FmuBackend {
             };
             self.check(r, || format!("fmi2Set*({})", v.name))?;
         }
-        self.input_vrs = self.inputs.iter().map(|v| v.vr).collect();
-        self.input_values = vec![0.0; self.inputs.len()];
-        self.real_output_vrs = self.real_outputs.iter().map(|v| v.vr).collect();
-        self.real_output_values = vec![0.0; self.real_outputs.len()];
+        let slots = |vs: &[&'static Variable]| RealSlots::new(vs.iter().copied()).ok_or_else(|| anyhow!("an input or Real output of the port table has no place"));
+        self.input_slots = slots(&inputs)?;
+        self.real_output_slots = slots(&real_outputs)?;
+        self.input_vrs = inputs.iter().map(|v| v.vr).collect();
+        self.input_values = vec![0.0; inputs.len()];
+        self.real_output_vrs = real_outputs.iter().map(|v| v.vr).collect();
+        self.real_output_values = vec![0.0; real_outputs.len()];
         self.integer_output_vrs = self.integer_outputs.iter().map(|v| v.vr).collect();
         self.integer_output_values = vec![0; self.integer_outputs.len()];
         Ok(())
@@ -280,9 +283,7 @@ fn xml_causality(c: &XmlCausality) -> &'static str {
 impl ControllerBackend for FmuBackend {
     fn step(&mut self, inputs: &Inputs, h: f64, outputs: &mut Outputs) -> Result<()> {
         self.data.inputs = *inputs;
-        for (x, v) in self.input_values.iter_mut().zip(&self.inputs) {
-            *x = v.get_real(&self.data).unwrap_or(f64::NAN);
-        }
+        self.input_slots.read(&self.data, &mut self.input_values);
         let r = self.instance.set_real(&self.input_vrs, &self.input_values);
         self.check(r, || "fmi2SetReal(inputs)".into())?;
         let t = inputs.time;
@@ -293,8 +294,8 @@ impl ControllerBackend for FmuBackend {
         let r = self.instance.get_integer(&self.integer_output_vrs, &mut self.integer_output_values);
         self.check(r, || "fmi2GetInteger(outputs)".into())?;
         self.data.outputs = *outputs;
-        for (v, x) in self.real_outputs.iter().zip(&self.real_output_values) {
-            v.set_real(&mut self.data, *x);
+        if !self.real_output_slots.write(&mut self.data, &self.real_output_values) {
+            bail!("an output of the port table has no setter");
         }
         for (v, x) in self.integer_outputs.iter().zip(&self.integer_output_values) {
             if !v.set_integer(&mut self.data, *x) {

@@ -54,6 +54,8 @@ pub type Access = fmi2_shell::Access<PortData>;
 pub type Port = fmi2_shell::Port<PortData>;
 /// One FMI scalar variable of the controller.
 pub type Variable = fmi2_shell::Variable<PortData>;
+/// Real variables of the controller, copied in one pass.
+pub type RealSlots = fmi2_shell::RealSlots<PortData>;
 
 const SCALAR: Shape = Shape::Scalar;
 const JOINTS: Shape = Shape::Array(&["A1", "A2", "A3", "A4", "A5", "A6", "A7"]);

@@ -16,4 +16,4 @@ pub mod variables;
 
 pub use description::{Description, LOG_CATEGORIES, guid_of};
 pub use instance::{Instance, Mode, Model, mask, read_resource, resource_directory};
-pub use variables::{Access, Causality, Port, RealPlace, Shape, Variability, Variable, first_non_finite_input, flatten};
+pub use variables::{Access, Causality, Port, RealPlace, RealSlots, Shape, Variability, Variable, first_non_finite_input, flatten};

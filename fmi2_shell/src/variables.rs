@@ -151,8 +151,8 @@ impl<D> Variable<D> {
     /// The value as a Real, if it is one.
     pub fn get_real(&self, d: &D) -> Option<f64> {
         if let Some(offset) = self.real_offset {
-            // SAFETY: `flatten` checked that an f64 of `D` lies at `offset` (`RealPlace::new`).
-            return Some(unsafe { std::ptr::from_ref(d).byte_add(offset).cast::<f64>().read() });
+            // SAFETY: the offset is from `flatten`.
+            return Some(unsafe { read_at(d, offset) });
         }
         match self.port.access {
             Access::Real { get, .. } => Some(get(d, self.index)),
@@ -179,8 +179,8 @@ impl<D> Variable<D> {
     pub fn set_real(&self, d: &mut D, x: f64) -> bool {
         match (self.port.access, self.real_offset) {
             (Access::Real { set: Some(_), .. }, Some(offset)) => {
-                // SAFETY: as in `get_real`; `set` says the element is writable.
-                unsafe { std::ptr::from_mut(d).byte_add(offset).cast::<f64>().write(x) };
+                // SAFETY: the offset is from `flatten`; `set` says the element is writable.
+                unsafe { write_at(d, offset, x) };
                 true
             }
             (Access::Real { set: Some(set), .. }, None) => {
@@ -217,6 +217,64 @@ impl<D: Default> Variable<D> {
     }
 }
 
+/// The f64 at byte `offset` of `d`.
+///
+/// # Safety
+/// `offset` must be a Real's offset from [`flatten`] (or one it is checking).
+unsafe fn read_at<D>(d: &D, offset: usize) -> f64 {
+    // SAFETY: an initialised, aligned f64 inside `d` (the caller's contract).
+    unsafe { std::ptr::from_ref(d).byte_add(offset).cast::<f64>().read() }
+}
+
+/// Writes `x` at byte `offset` of `d`.
+///
+/// # Safety
+/// As [`read_at`].
+unsafe fn write_at<D>(d: &mut D, offset: usize, x: f64) {
+    // SAFETY: an aligned f64 inside `d` (the caller's contract).
+    unsafe { std::ptr::from_mut(d).byte_add(offset).cast::<f64>().write(x) }
+}
+
+/// A list of Real variables with places, copied to or from a slice in one pass: a master's
+/// per-step copy of its inputs and outputs, without a lookup per number.
+pub struct RealSlots<D: 'static> {
+    offsets: Vec<usize>,
+    writable: bool,
+    _data: std::marker::PhantomData<fn(&D)>,
+}
+
+impl<D> RealSlots<D> {
+    /// The slots of `variables`, in order; `None` if one is no Real with a place.
+    pub fn new<'a>(variables: impl IntoIterator<Item = &'a Variable<D>>) -> Option<Self> {
+        let (mut offsets, mut writable) = (Vec::new(), true);
+        for v in variables {
+            offsets.push(v.real_offset?);
+            writable &= matches!(v.port.access, Access::Real { set: Some(_), .. });
+        }
+        Some(Self { offsets, writable, _data: std::marker::PhantomData })
+    }
+
+    /// The variables' values in `d`, into `values` (as far as both go).
+    pub fn read(&self, d: &D, values: &mut [f64]) {
+        for (x, &offset) in values.iter_mut().zip(&self.offsets) {
+            // SAFETY: the offsets are from `flatten`.
+            *x = unsafe { read_at(d, offset) };
+        }
+    }
+
+    /// Writes `values` into the variables in `d` (as far as both go); `false` (and nothing
+    /// written) if one of them has no setter.
+    pub fn write(&self, d: &mut D, values: &[f64]) -> bool {
+        if self.writable {
+            for (&x, &offset) in values.iter().zip(&self.offsets) {
+                // SAFETY: the offsets are from `flatten`, and every variable is writable.
+                unsafe { write_at(d, offset, x) };
+            }
+        }
+        self.writable
+    }
+}
+
 /// The byte offset in `D` of element `k` of a Real port with a [`RealPlace`], checked on
 /// `D::default()`: inside `D`, aligned, read by `get` and written by `set`.
 ///
@@ -232,7 +290,7 @@ fn real_offset<D: Default>(port: &Port<D>, k: usize) -> Option<usize> {
         port.name
     );
     // SAFETY: in bounds and aligned (above); initialised by `RealPlace::new`'s contract.
-    let at = |d: &D| unsafe { std::ptr::from_ref(d).byte_add(offset).cast::<f64>().read() }.to_bits();
+    let at = |d: &D| unsafe { read_at(d, offset) }.to_bits();
     assert_eq!(at(&d), get(&d, k).to_bits(), "{}[{k}]: its place is not what get reads", port.name);
     if let Some(set) = set {
         let probe = f64::from_bits(0x7ff8_dead_beef_0001);
