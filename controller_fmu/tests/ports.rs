@@ -115,7 +115,7 @@ fn setting_every_output_variable_rebuilds_the_outputs() {
     let mut dst = PortData::default();
     for v in variables().iter().filter(|v| v.causality() == Causality::Output) {
         match v.port.access {
-            Access::Real { get, set: Some(set) } => set(&mut dst, v.index, get(&src, v.index)),
+            Access::Real { get, set: Some(set), .. } => set(&mut dst, v.index, get(&src, v.index)),
             Access::Integer { get, set: Some(set), .. } => assert!(set(&mut dst, v.index, get(&src, v.index)), "{}", v.name),
             _ => panic!("output {} has no setter", v.name),
         }
@@ -130,4 +130,34 @@ fn setting_every_output_variable_rebuilds_the_outputs() {
     assert_eq!(dst.outputs.failure, None);
     assert!(!set_failure(&mut dst, 0, 5), "failure 5 does not exist");
     assert!(!set_failure(&mut dst, 0, -1));
+}
+
+/// The master's per-step copies ([`RealSlots`], at the variables' offsets) read and write what
+/// the table's getters and setters do: the inputs read from one `PortData` and the Real outputs
+/// written into another, every value distinct.
+#[test]
+fn real_slots_copy_what_the_getters_and_setters_do() {
+    use controller_fmu::ports::{Access, RealSlots};
+    let reals = |c: Causality| -> Vec<_> { variables().iter().filter(|v| v.causality() == c && matches!(v.port.access, Access::Real { .. })).collect() };
+    let (inputs, outputs) = (reals(Causality::Input), reals(Causality::Output));
+    let mut src = PortData::default();
+    for v in inputs.iter().chain(&outputs) {
+        let Access::Real { set: Some(set), .. } = v.port.access else { panic!("{} has no setter", v.name) };
+        set(&mut src, v.index, 0.25 + f64::from(v.vr));
+    }
+    let slots = RealSlots::new(inputs.iter().copied()).expect("every input has a place");
+    let mut values = vec![f64::NAN; inputs.len()];
+    slots.read(&src, &mut values);
+    let by_getter: Vec<f64> = inputs.iter().map(|v| v.get_real(&src).unwrap()).collect();
+    assert_eq!(values, by_getter);
+    assert_eq!(values, inputs.iter().map(|v| 0.25 + f64::from(v.vr)).collect::<Vec<_>>());
+
+    let slots = RealSlots::new(outputs.iter().copied()).expect("every Real output has a place");
+    let values: Vec<f64> = outputs.iter().map(|v| v.get_real(&src).unwrap()).collect();
+    let mut dst = PortData::default();
+    assert!(slots.write(&mut dst, &values));
+    dst.outputs.phase = src.outputs.phase;
+    dst.outputs.failure = src.outputs.failure;
+    assert_eq!(dst.outputs, src.outputs);
+    assert!(RealSlots::new([variable_named("phase").unwrap()]).is_none(), "an Integer has no place");
 }

@@ -326,3 +326,50 @@ pub fn first_non_finite_input<'a, D>(variables: &'a [Variable<D>], d: &D) -> Opt
         (!x.is_finite()).then_some((v, x))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Default)]
+    struct Data {
+        a: [f64; 2],
+        b: f64,
+    }
+
+    const fn port(name: &'static str, get: fn(&Data, usize) -> f64, place: fn(&Data, usize) -> *const f64) -> Port<Data> {
+        Port {
+            name,
+            shape: Shape::Array(&["1", "2"]),
+            causality: Causality::Input,
+            variability: Variability::Continuous,
+            unit: None,
+            description: "",
+            // SAFETY: the places below are fields of `Data` (the wrong one too: flatten refuses it).
+            access: Access::Real { get, set: Some(|d, k, x| d.a[k] = x), place: Some(unsafe { RealPlace::new(place) }) },
+        }
+    }
+
+    static RIGHT: [Port<Data>; 1] = [port("a", |d, k| d.a[k], |d, k| &raw const d.a[k])];
+    static WRONG: [Port<Data>; 1] = [port("a", |d, k| d.a[k], |d, _| &raw const d.b)];
+
+    #[test]
+    fn a_place_reads_and_writes_the_field_of_its_getter_and_setter() {
+        let vs = flatten(&RIGHT);
+        let mut d = Data { a: [1.5, 2.5], b: 7.0 };
+        assert_eq!(vs.iter().map(|v| v.get_real(&d)).collect::<Vec<_>>(), [Some(1.5), Some(2.5)]);
+        assert!(vs[1].set_real(&mut d, -3.0));
+        assert_eq!((d.a, d.b), ([1.5, -3.0], 7.0));
+        let slots = RealSlots::new(&vs).unwrap();
+        assert!(slots.write(&mut d, &[4.0, 5.0]));
+        let mut out = [0.0; 2];
+        slots.read(&d, &mut out);
+        assert_eq!((out, d.a, d.b), ([4.0, 5.0], [4.0, 5.0], 7.0));
+    }
+
+    #[test]
+    #[should_panic(expected = "a[0]: its place is not what set writes")]
+    fn a_place_that_is_not_the_setters_field_is_refused() {
+        flatten(&WRONG);
+    }
+}
