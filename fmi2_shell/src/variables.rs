@@ -62,8 +62,8 @@ impl Shape {
 
 /// How to read and write one port's element `k` (0-based) in `D`.
 pub enum Access<D: 'static> {
-    /// A Real; with `place`, [`Variable`] reads and writes it at its offset in `D`, without
-    /// calling `get` or `set` (an indirect call per number was most of the FMI overhead).
+    /// A Real; with `place`, [`Variable`] reads and writes it at its offset in `D` instead of
+    /// calling `get` or `set`: the per-step copies of the FMI calls are a load or store a number.
     Real { get: fn(&D, usize) -> f64, set: Option<fn(&mut D, usize, f64)>, place: Option<RealPlace<D>> },
     /// An Integer; `set` returns `false` for a value outside `min..=max` (an enum's codes).
     Integer { get: fn(&D, usize) -> i32, set: Option<fn(&mut D, usize, i32) -> bool>, min: i32, max: i32 },
@@ -174,7 +174,8 @@ impl<D> Variable<D> {
         }
     }
 
-    /// Write a Real through the table's setter; `false` if the variable is no settable Real.
+    /// Write a Real at its place, else through the table's setter; `false` if the variable is
+    /// no settable Real.
     /// (This does not check causality: the FMU shell does, before it calls a setter.)
     pub fn set_real(&self, d: &mut D, x: f64) -> bool {
         match (self.port.access, self.real_offset) {
