@@ -4,7 +4,8 @@
 //! ([`description`]), one [`Instance`](instance::Instance) per `fmi2Instantiate` with the call-
 //! state mask, the logger and the value-reference dispatch around a [`Model`](instance::Model),
 //! and the C functions' bodies ([`exports`]), exported by each FMU with [`export_fmi2!`].
-//! All `unsafe` code of an FMU's FMI 2.0 interface is here.
+//! All `unsafe` code of an FMU's FMI 2.0 interface is here, but for each port table's promise
+//! that its Reals' places are fields of its data ([`RealPlace::new`]).
 
 #![allow(non_snake_case, non_camel_case_types, non_upper_case_globals)]
 
