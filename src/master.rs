@@ -300,6 +300,9 @@ pub struct Episode {
     pub summary: Summary,
 }
 
+/// How long past its planned end an episode runs on while the controller still retreats (s).
+pub const RETREAT_GRACE_S: f64 = 3.0;
+
 /// Run one episode of `scenario` against `plant` with `backend`.
 ///
 /// # Errors
@@ -315,8 +318,8 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     };
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
     // The controller lengthens its retreat if the release left a tool where the planned one
-    // would break a limit: up to another planned retreat's worth of steps while it retreats.
-    let retreat_steps = planned.map_or(0, |t| (t.durations[5] / h).ceil() as usize);
+    // would break a limit: up to `RETREAT_GRACE_S` more while it retreats.
+    let retreat_steps = (RETREAT_GRACE_S / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
