@@ -27,6 +27,26 @@ fn table_cell(mass: f64, com: [f64; 3], duration: f64, change: impl Fn(&mut cont
     run_scenario(&sc.consistent()).expect("runs").summary
 }
 
+/// Episode `index` of `envelope` at seed 1 (its drawn mass checked) with `setup` made to its
+/// scenario: checked placed inside the limits, and its summary with `ablate` made to its
+/// controller too.
+fn saved_by_the_fix(
+    envelope: &Envelope,
+    index: u64,
+    mass_kg: f64,
+    setup: impl Fn(&mut parcel_lift::master::Scenario),
+    ablate: impl Fn(&mut controller_fmu::control::Params),
+) -> parcel_lift::master::Summary {
+    let draw = envelope.draw(1, index);
+    assert!((draw.mass_kg - mass_kg).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+    let mut sc = envelope.scenario(&draw);
+    setup(&mut sc);
+    let with = run_scenario(&sc).expect("runs").summary;
+    assert!(with.velocity_stop.is_none() && with.success, "episode {index}: {:?}: {:?}", with.failure, with.failure_detail);
+    ablate(&mut sc.controller);
+    run_scenario(&sc).expect("runs").summary
+}
+
 /// The release. A parcel whose CoM is off the grasp axis in y turns the tools about the push
 /// axis in the carry, against the wrists' stiffness, held by torsional friction. Before the
 /// fix the release dropped the payload model and the spin moment at once, reset the
@@ -181,18 +201,11 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// 0.06 s (6 stopped; these two at 1.52× and 1.13× with the 0.06 s correction).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
-    use parcel_lift::sensors::SensorNoise;
     let mut envelope = Envelope::load("thesis").expect("built in");
-    envelope.sensor_noise = SensorNoise::Nominal;
+    envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
     for (index, mass) in [(57, 5.771), (68, 3.412)] {
-        let draw = envelope.draw(1, index);
-        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
-        let mut sc = envelope.scenario(&draw);
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
-        sc.controller.perception.turn_time_constant = sc.controller.perception.filter_time_constant;
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", s.velocity_stop);
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.perception.turn_time_constant = c.perception.filter_time_constant);
+        assert!(without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", without.velocity_stop);
     }
 }
 
@@ -203,14 +216,10 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 /// two and no other.
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
-    for (index, mass, com) in [(290, 6.457, [0.0, 0.0070, 0.0]), (345, 7.362, [0.0300, 0.0, 0.0])] {
-        let s = thesis_episode(index, mass, com);
-        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
-        let envelope = Envelope::load("thesis").expect("built in");
-        let mut sc = envelope.scenario(&envelope.draw(1, index));
-        sc.controller.estimator.prior_mass_kg = 0.0;
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.is_some(), "episode {index} from 0 kg: {:?}", s.failure);
+    let envelope = Envelope::load("thesis").expect("built in");
+    for (index, mass) in [(290, 6.457), (345, 7.362)] {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.estimator.prior_mass_kg = 0.0);
+        assert!(without.velocity_stop.is_some(), "episode {index} from 0 kg: {:?}", without.failure);
     }
 }
 
@@ -222,15 +231,9 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
     use controller_fmu::control::timing::TimingMode;
     let envelope = Envelope::load("thesis").expect("built in");
     for (index, mass) in [(4, 5.634), (11, 5.089)] {
-        let draw = envelope.draw(1, index);
-        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
-        let mut sc = envelope.scenario(&draw);
-        sc.controller.trajectory.timing = TimingMode::Fastest;
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
-        sc.controller.limits.fastest_carry_velocity_fraction = sc.controller.limits.fastest_velocity_fraction;
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4"), "episode {index} at 92 %: {:?}", s.velocity_stop);
+        let fastest = |sc: &mut parcel_lift::master::Scenario| sc.controller.trajectory.timing = TimingMode::Fastest;
+        let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| c.limits.fastest_carry_velocity_fraction = c.limits.fastest_velocity_fraction);
+        assert!(without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4"), "episode {index} at 92 %: {:?}", without.velocity_stop);
     }
 }
 
@@ -242,12 +245,12 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
 #[test]
 fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool() {
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass, com) in [(191, 6.008, [0.0, -0.0842, 0.0]), (880, 7.677, [0.0, -0.0668, 0.0])] {
-        let s = thesis_episode(index, mass, com);
-        assert!(s.velocity_stop.is_none() && s.success, "episode {index}: {:?}: {:?}", s.failure, s.failure_detail);
-        let mut sc = envelope.scenario(&envelope.draw(1, index));
-        sc.controller.schedule.retime_retreat = false;
-        let s = run_scenario(&sc).expect("runs").summary;
-        assert!(s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"), "episode {index} as planned: {:?}", s.velocity_stop);
+    for (index, mass) in [(191, 6.008), (880, 7.677)] {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.retime_retreat = false);
+        assert!(
+            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"),
+            "episode {index} as planned: {:?}",
+            without.velocity_stop
+        );
     }
 }
