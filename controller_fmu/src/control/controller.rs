@@ -174,8 +174,7 @@ impl Controller {
 
         // Perception: the parcel's pose from the sensor, followed with the fingertips while held.
         let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Release);
-        let tool_poses = models.map(|m| *m.kinematics().pose_world());
-        let observed = s.observer.observe(&p.perception, inputs, &tool_poses, held_now, h);
+        let observed = s.observer.observe(&p.perception, inputs, models.map(|m| m.kinematics().pose_world()), held_now, h);
         let inputs = &observed;
 
         // Supervisor: the schedule's phase; a new phase starts each arm's segment where it is.

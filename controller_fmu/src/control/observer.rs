@@ -13,6 +13,7 @@ use nalgebra::{Matrix4, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::io::Inputs;
+use crate::model::se3;
 
 /// What the controller believes of its parcel-pose sensor.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -92,32 +93,31 @@ impl ParcelObserver {
     /// noise, low-passed by h/τ, as 0.3 rad/s of turn, and the wrists carried that moment: over
     /// 200 `thesis` parcels through the nominal sensors, 111 stopped with A7 past its datasheet
     /// speed.
-    pub fn observe(&mut self, p: &PerceptionParams, inputs: &Inputs, tools: &[Matrix4<f64>; 2], held: bool, h: f64) -> Inputs {
+    pub fn observe(&mut self, p: &PerceptionParams, inputs: &Inputs, tools: [&Matrix4<f64>; 2], held: bool, h: f64) -> Inputs {
         if p.is_ideal() {
             return *inputs;
         }
-        let mid = 0.5 * (translation(&tools[0]) + translation(&tools[1]));
-        let tool_quats = tools.map(|t| UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(t.fixed_view::<3, 3>(0, 0).into_owned())));
+        let mid = 0.5 * (se3::translation(tools[0]) + se3::translation(tools[1]));
+        let tool_quats = tools.map(|t| UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(se3::rotation(t))));
         if !self.started {
-            let identity = [1.0, 0.0, 0.0, 0.0];
             *self = Self {
                 started: true,
                 target: inputs.parcel_position,
                 position: inputs.parcel_position,
                 quat: inputs.parcel_quat,
                 midpoints: [mid.into(); HISTORY],
-                grip_turns: [identity; HISTORY],
-                last_tools: tool_quats.map(|q| [q.w, q.i, q.j, q.k]),
+                grip_turns: [to_array(&UnitQuaternion::identity()); HISTORY],
+                last_tools: tool_quats.map(|q| to_array(&q)),
                 ..*self
             };
         }
         // The grip's turn this step: the mean of the tools' (world-frame) turns.
         let turn = (0..2).map(|i| (tool_quats[i] * unit(&self.last_tools[i]).inverse()).scaled_axis()).sum::<Vector3<f64>>() * 0.5;
         let grip_now = UnitQuaternion::from_scaled_axis(turn) * unit(&self.grip_turns[self.newest]);
-        self.last_tools = tool_quats.map(|q| [q.w, q.i, q.j, q.k]);
+        self.last_tools = tool_quats.map(|q| to_array(&q));
         self.newest = (self.newest + 1) % HISTORY;
         self.midpoints[self.newest] = mid.into();
-        self.grip_turns[self.newest] = [grip_now.w, grip_now.i, grip_now.j, grip_now.k];
+        self.grip_turns[self.newest] = to_array(&grip_now);
         let lag = ((p.latency / h).round() as usize).min(MAX_LATENCY_STEPS);
         let then = (self.newest + HISTORY - lag) % HISTORY;
         let measured_at = Vector3::from(self.midpoints[then]);
@@ -168,10 +168,6 @@ fn to_array(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
-fn translation(t: &Matrix4<f64>) -> Vector3<f64> {
-    t.fixed_view::<3, 1>(0, 3).into_owned()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,18 +176,16 @@ mod tests {
         Inputs { parcel_position: position, parcel_quat: [1.0, 0.0, 0.0, 0.0], ..Inputs::default() }
     }
 
-    /// Both fingertips at `midpoint`, turned by `turn` (scaled axis, world).
-    fn tools(midpoint: Vector3<f64>, turn: Vector3<f64>) -> [Matrix4<f64>; 2] {
-        let mut t = UnitQuaternion::from_scaled_axis(turn).to_homogeneous();
-        t.fixed_view_mut::<3, 1>(0, 3).copy_from(&midpoint);
-        [t, t]
+    /// A fingertip at `midpoint`, turned by `turn` (scaled axis, world).
+    fn tool(midpoint: Vector3<f64>, turn: Vector3<f64>) -> Matrix4<f64> {
+        se3::transform(&UnitQuaternion::from_scaled_axis(turn).to_rotation_matrix().into_inner(), &midpoint)
     }
 
     #[test]
     fn an_ideal_sensor_passes_through_bit_for_bit() {
         let mut o = ParcelObserver::default();
         let i = Inputs { parcel_quat: [0.9, 0.1, 0.2, 0.3], ..at([0.1, -0.4, 0.1]) };
-        assert_eq!(o.observe(&PerceptionParams::default(), &i, &tools(Vector3::zeros(), Vector3::zeros()), true, 1.0 / 240.0), i);
+        assert_eq!(o.observe(&PerceptionParams::default(), &i, [&tool(Vector3::zeros(), Vector3::zeros()); 2], true, 1.0 / 240.0), i);
     }
 
     #[test]
@@ -208,7 +202,7 @@ mod tests {
                 let m = mid(k - 2);
                 sample = at([m.x, m.y, m.z + 0.05]);
             }
-            let est = o.observe(&p, &sample, &tools(mid(k), Vector3::zeros()), k >= 2, h);
+            let est = o.observe(&p, &sample, [&tool(mid(k), Vector3::zeros()); 2], k >= 2, h);
             if k >= 2 {
                 let truth = mid(k).y;
                 assert!((est.parcel_position[1] - truth).abs() < 1e-12, "step {k}: {} against {truth}", est.parcel_position[1]);
@@ -235,7 +229,7 @@ mod tests {
                     let sign = if (k / 8) % 2 == 0 { 1.0 } else { -1.0 };
                     sample.parcel_quat = quat(turn(k - 2) + Vector3::new(sign * noise, 0.0, 0.0));
                 }
-                let est = angle(&o.observe(&p, &sample, &tools(Vector3::zeros(), turn(k)), true, h).parcel_quat);
+                let est = angle(&o.observe(&p, &sample, [&tool(Vector3::zeros(), turn(k)); 2], true, h).parcel_quat);
                 if k > 120 {
                     worst_angle = worst_angle.max((est - turn(k).x).abs());
                     worst_rate = worst_rate.max(((est - last) / h - rate).abs());
@@ -264,7 +258,7 @@ mod tests {
         let mut largest_late: f64 = 0.0;
         for k in 0..480 {
             let z = if (k / 8) % 2 == 0 { 0.002 } else { -0.002 };
-            let est = o.observe(&p, &at([0.0, 0.0, z]), &tools(Vector3::zeros(), Vector3::zeros()), false, h).parcel_position[2];
+            let est = o.observe(&p, &at([0.0, 0.0, z]), [&tool(Vector3::zeros(), Vector3::zeros()); 2], false, h).parcel_position[2];
             if k > 0 {
                 largest_step = largest_step.max((est - last).abs());
             }

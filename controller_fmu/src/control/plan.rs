@@ -230,10 +230,7 @@ impl Plan {
         let carry = quintic_min_duration(&carry_points, &bounds).map_err(torque_error("carry"))?;
         // The retreat: straight back along the push from the placed parcel.
         let (place, _) = path.pose_and_twist(1.0);
-        let mut away = place;
-        away.fixed_view_mut::<3, 1>(0, 3).copy_from(&(se3::translation(&place) - self.push[arm] * sched.clearance));
-        let line = StraightLine { start: place, goal: away };
-        let points = sample_joint_path::<{ LINE_GRID + 1 }>(model, locked, p.chain, &line, &carry_points[CARRY_GRID].q, &PathLoad::NONE, arm, "trajectory.place", "retreat")?;
+        let points = self.retreat_points(arm, &place, &carry_points[CARRY_GRID].q)?;
         let retreat = quintic_min_duration(&points, &bounds).map_err(torque_error("retreat"))?;
         Ok(ArmPaths { approach, carry, retreat, carry_points })
     }
@@ -374,20 +371,22 @@ impl Plan {
     /// Where `arm`'s retreat from `start` goes: straight back along the push to the clearance
     /// off the placed parcel's face, the tool's orientation and height kept.
     pub fn retreat_goal(&self, arm: usize, start: &Matrix4<f64>) -> Matrix4<f64> {
-        let mut goal = self.fingertip_target(arm, self.params.trajectory.place, self.params.schedule.clearance, self.tool_aim[arm]);
-        goal.fixed_view_mut::<3, 3>(0, 0).copy_from(&se3::rotation(start));
-        goal[(1, 3)] = start[(1, 3)];
-        goal[(2, 3)] = start[(2, 3)];
+        let p = &self.params;
+        let mut goal = *start;
+        goal[(0, 3)] = p.trajectory.place[0] - self.push[arm].x * (0.5 * p.parcel_size[0] + p.fingertip_radius + p.schedule.clearance);
         goal
+    }
+
+    /// `arm`'s retreat from the fingertip pose `start`, sampled from joint configuration `q`.
+    fn retreat_points(&self, arm: usize, start: &Matrix4<f64>, q: &SVector<f64, 7>) -> Result<[PathPoint; LINE_GRID + 1], ParamError> {
+        let line = StraightLine { start: *start, goal: self.retreat_goal(arm, start) };
+        sample_joint_path(&self.models[arm], &self.models_locked[arm], self.params.chain, &line, q, &PathLoad::NONE, arm, "trajectory.place", "retreat")
     }
 
     /// The shortest quintic of `arm`'s retreat from the fingertip pose `start` at joint
     /// configuration `q` inside [`Plan::bounds`] (s); `None` if its path is out of reach.
     pub fn retreat_min_duration(&self, arm: usize, start: &Matrix4<f64>, q: &SVector<f64, 7>) -> Option<f64> {
-        let line = StraightLine { start: *start, goal: self.retreat_goal(arm, start) };
-        let (model, locked) = (&self.models[arm], &self.models_locked[arm]);
-        let points = sample_joint_path::<{ LINE_GRID + 1 }>(model, locked, self.params.chain, &line, q, &PathLoad::NONE, arm, "trajectory.place", "retreat").ok()?;
-        quintic_min_duration(&points, &self.bounds).ok()
+        quintic_min_duration(&self.retreat_points(arm, start, q).ok()?, &self.bounds).ok()
     }
 
     /// Fingertip pose for `arm` with the parcel centred at `parcel`, the fingertip surface
