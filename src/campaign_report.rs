@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 8] = [
+pub const FIXES: [Fix; 11] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -517,6 +517,45 @@ pub const FIXES: [Fix; 8] = [
         ablation: "limits.fastest_carry_velocity_fraction = 0.92",
         ablate: |p| p.limits.fastest_carry_velocity_fraction = p.limits.fastest_velocity_fraction,
         test: "a_fastest_carry_keeps_a_margin_for_the_tracking",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "carry-governor",
+        class: "Carries whose joints outrun the plan",
+        mode: "velocity_limit",
+        cause: "The plan times the carry along the joint path it sampled; a settling, turning parcel and a levelled tool take the tracked task-space \
+                reference off that path, and near the wrist singularity A4 or A5 then ran a few percent past its datasheet speed",
+        fix: "A speed governor slows the carry's clock when a joint passes 97 % of its datasheet speed (`limits.carry_governor_onset`), and the phases \
+              after the carry start later by what it lost",
+        ablation: "limits.carry_governor_onset = 1.0",
+        ablate: |p| p.limits.carry_governor_onset = 1.0,
+        test: "a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "set-down",
+        class: "Turned parcels set down on a corner",
+        mode: "velocity_limit",
+        cause: "A parcel that turned between the fingertips reaches below its level bottom; its low corner met the floor while the carry still \
+                brought it down and sideways, and the floor turned it back against the torsional friction, whose impulse spun both tools' A7",
+        fix: "The carry ends with the turned parcel's low corner 5 mm above the floor (from the measured orientation and the believed size) and \
+              the release lowers it at most at `schedule.set_down_speed` (0.1 m/s), lengthened where it must",
+        ablation: "schedule.set_down_speed = 0.0",
+        ablate: |p| p.schedule.set_down_speed = 0.0,
+        test: "a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "turn-as-slip",
+        class: "Parcels turning between the fingertips",
+        mode: "velocity_limit",
+        cause: "With a torsional friction below the belief the squeeze the spin loop asks (sized with the believed μ_t) holds less moment than \
+                the parcel's weight exerts about the grasp axis; the parcel turned between the fingertips and dragged the tools",
+        fix: "A parcel turning away from its lift-off orientation (more than `force_closure.turn_onset`, faster than `turn_speed`) raises the \
+              squeeze as one sliding does",
+        ablation: "force_closure.turn_onset = 4.0",
+        ablate: |p| p.force_closure.turn_onset = 4.0,
+        test: "a_parcel_turning_between_the_fingertips_is_squeezed_harder",
     },
 ];
 

@@ -300,8 +300,10 @@ pub struct Episode {
     pub summary: Summary,
 }
 
-/// How long past its planned end an episode runs on while the controller still retreats (s).
-pub const RETREAT_GRACE_S: f64 = 3.0;
+/// How long past its planned end an episode runs on while the controller still carries,
+/// releases or retreats (s): the speed governor slows a carry, the retreat's re-timing lengthens
+/// a retreat.
+pub const LATE_GRACE_S: f64 = 3.0;
 
 /// Run one episode of `scenario` against `plant` with `backend`.
 ///
@@ -317,16 +319,16 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
         _ => scenario.planned_timing(),
     };
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
-    // The controller lengthens its retreat if the release left a tool where the planned one
-    // would break a limit: up to `RETREAT_GRACE_S` more while it retreats.
-    let retreat_steps = (RETREAT_GRACE_S / h).ceil() as usize;
+    // The controller slows its carry near a joint's speed limit and lengthens its retreat if the
+    // release left a tool where the planned one would break a limit: up to `LATE_GRACE_S` more.
+    let late_steps = (LATE_GRACE_S / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
     let limits = velocity_limits();
     let mut stop = None;
     for k in 0.. {
-        if k > steps && !(outputs.phase == Phase::Retreat && k <= steps + retreat_steps) {
+        if k > steps && !(matches!(outputs.phase, Phase::Carry | Phase::Release | Phase::Retreat) && k <= steps + late_steps) {
             break;
         }
         let sensors = plant.sense();

@@ -72,8 +72,8 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
     // left out. Measured (7 kg, before issue 13): the largest moment was 1.077 × the cap, at 4.646 s, while the contacts
     // slip in spin (the 8 % above it is the estimate's error or the cap lagging the normal force
     // by a substep; with the plant's cap made 3× too large this measures 1.58 × and fails).
-    // Once the parcel rests on the floor (the carry's last 0.08 s) the floor carries part of the
-    // moment, which the estimate books on the fingertips: those steps are left out too (with
+    // Once the parcel's low corner rests on the floor (the carry's last 0.08 s) the floor carries
+    // part of the moment, which the estimate books on the fingertips: those steps are left out too (with
     // the wrists levelling the parcel they read 1.148 × at 6.79 s; without them, 1.069 × at 5.075 s).
     let model = Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa");
     let cell = parcel_lift::experiments::TABLE_4_4[2];
@@ -87,7 +87,8 @@ fn rapier_s_torsional_friction_stays_within_its_cap() {
         let (s, next) = (&w[0], &w[1]);
         for arm in 0..2 {
             let qdd = (SVector::<f64, 7>::from(next.inputs.qd[arm]) - SVector::from(s.inputs.qd[arm])) / h;
-            let on_floor = s.inputs.parcel_position[2] < 0.5 * cell.size + 1e-3;
+            let low_corner = s.inputs.parcel_position[2] - controller_fmu::control::grip::corner_drop(&s.inputs.parcel_quat, &[cell.size; 3]);
+            let on_floor = low_corner < 0.5 * cell.size + 1e-3;
             if qdd.norm() > 50.0 || s.inputs.time < carry_start + 0.2 || on_floor {
                 continue;
             }

@@ -17,13 +17,13 @@ fn thesis_episode(index: u64, mass_kg: f64, com_m: [f64; 3]) -> parcel_lift::mas
 
 /// A 0.3 m cell of the chapter-4 tables (x = 0, physics eq. 3.4, adaptive) of `mass` (kg),
 /// CoM `com` (m) and carry `duration` (s), with the limits enforced and `change` made to the
-/// force closure's parameters: its summary.
-fn table_cell(mass: f64, com: [f64; 3], duration: f64, change: impl Fn(&mut controller_fmu::control::force_closure::ForceClosureParams)) -> parcel_lift::master::Summary {
+/// controller's parameters: its summary.
+fn table_cell(mass: f64, com: [f64; 3], duration: f64, change: impl Fn(&mut controller_fmu::control::Params)) -> parcel_lift::master::Summary {
     use parcel_lift::experiments::{Cell, Variant, cell_scenario};
     let c = Cell { mass, size: 0.3, com, start_x: 0.0, duration, thesis_success: true };
     let mut sc = cell_scenario(&c, &Variant::GRID[0]);
     sc.limits = parcel_lift::limits::LimitMode::Enforce;
-    change(&mut sc.controller.force_closure);
+    change(&mut sc.controller);
     run_scenario(&sc.consistent()).expect("runs").summary
 }
 
@@ -93,16 +93,18 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// moment, so the parcel stayed turned (6.1°), its low edge touched the floor in the carry's
 /// descent and the wrists, loaded with that moment, whipped (A7 past its limit,
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
+/// Since the set-down keeps a turned parcel's corner off the floor until the release lowers it
+/// slowly, the wrists no longer whip without the levelling, but the parcel, still turned, lands
+/// 12.1 mm short in y (`missed_target`).
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
-    let run = |rate: f64| table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |fc| fc.wrist_level_rate = rate);
+    let run = |rate: f64| table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |c| c.force_closure.wrist_level_rate = rate);
     let s = run(5.0);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
     assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
     let fixed = run(0.0);
-    assert_eq!(fixed.failure.as_deref(), Some("velocity_limit"), "{:?}", fixed.failure_detail);
-    // A wrist whips: arm 2's A7 before the grasp line was levelled, arm 1's since.
-    assert_eq!(fixed.velocity_stop.map(|v| v.joint), Some("A7".into()));
+    assert_eq!(fixed.failure.as_deref(), Some("missed_target"), "{:?}", fixed.failure_detail);
+    assert!(fixed.placement.error_m[1] < -0.01, "{:?}", fixed.placement.error_m);
 }
 
 /// The fingertips level the parcel. Table 4.6's 7 kg parcel with its CoM 0.075 m along the
@@ -110,18 +112,26 @@ fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_l
 /// carries half the payload: arm 1 lifted its side, the parcel pitched 3° (heavier side down),
 /// its low edge met the floor 6 mm before the carry's end and it stayed 8.4 mm short of the place,
 /// 11.9 mm off in all (`missed_target`, at the tool pitch of that time). Now the line between
-/// the fingertips' targets tilts against the measured pitch (`pitch_level_rate`).
+/// the fingertips' targets tilts against the measured pitch (`pitch_level_rate`). The set-down
+/// (the carry ending with the low edge above the floor) also keeps this parcel from landing
+/// short: without the tilt but with the set-down it is placed 2.2 mm off, so the tilt is pinned
+/// with the carry ending at the place (`schedule.set_down_speed = 0`), as it was when it came.
 #[test]
 fn a_parcel_heavier_at_one_fingertip_is_levelled_and_placed() {
-    let run = |rate: f64| table_cell(7.0, [0.075, 0.0, 0.0], 4.0, |fc| fc.pitch_level_rate = rate);
-    let s = run(1.0);
+    let run = |rate: f64, set_down: f64| {
+        table_cell(7.0, [0.075, 0.0, 0.0], 4.0, |c| {
+            c.force_closure.pitch_level_rate = rate;
+            c.schedule.set_down_speed = set_down;
+        })
+    };
+    let s = run(1.0, 0.1);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
-    // Measured 3.0 mm from the place (1.8 mm at the tool pitch chosen before the timing
+    // Measured 3.1 mm from the place (1.8 mm at the tool pitch chosen before the timing
     // weighed the wrist's conditioning).
     assert!(s.final_position_error_m < 0.004, "{}", s.final_position_error_m);
-    // Kept level it still lands short in y: 6.0 mm (6.5 mm in all) at this pitch, 8.4 mm
-    // (11.9 mm, `missed_target`) at the one before.
-    let level = run(0.0);
+    // Kept level and set down as the carry ends it lands short in y: 6.1 mm (6.6 mm in all) at
+    // this pitch, 8.4 mm (11.9 mm, `missed_target`) at the one before.
+    let level = run(0.0, 0.0);
     assert!(level.placement.error_m[1] < -0.005, "short of the place in y: {:?}", level.placement.error_m);
     assert!(level.final_position_error_m > 2.0 * s.final_position_error_m, "{} vs {}", level.final_position_error_m, s.final_position_error_m);
 }
@@ -204,7 +214,12 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
     for (index, mass) in [(57, 5.771), (68, 3.412)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.perception.turn_time_constant = c.perception.filter_time_constant);
+        // The set-down and the turn counted as slip each save 57 too: pinned as it came, without them.
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
+            c.perception.turn_time_constant = c.perception.filter_time_constant;
+            c.schedule.set_down_speed = 0.0;
+            c.force_closure.turn_onset = 4.0;
+        });
         assert!(without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", without.velocity_stop);
     }
 }
@@ -218,7 +233,11 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
     let envelope = Envelope::load("thesis").expect("built in");
     for (index, mass) in [(290, 6.457), (345, 7.362)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.estimator.prior_mass_kg = 0.0);
+        // The carry's speed governor saves 345 too: pinned as it came, without it.
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
+            c.estimator.prior_mass_kg = 0.0;
+            c.limits.carry_governor_onset = 1.0;
+        });
         assert!(without.velocity_stop.is_some(), "episode {index} from 0 kg: {:?}", without.failure);
     }
 }
@@ -232,7 +251,11 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
     let envelope = Envelope::load("thesis").expect("built in");
     for (index, mass) in [(4, 5.634), (11, 5.089)] {
         let fastest = |sc: &mut parcel_lift::master::Scenario| sc.controller.trajectory.timing = TimingMode::Fastest;
-        let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| c.limits.fastest_carry_velocity_fraction = c.limits.fastest_velocity_fraction);
+        // The carry's speed governor saves 4 too: pinned as it came, without it.
+        let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| {
+            c.limits.fastest_carry_velocity_fraction = c.limits.fastest_velocity_fraction;
+            c.limits.carry_governor_onset = 1.0;
+        });
         assert!(without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4"), "episode {index} at 92 %: {:?}", without.velocity_stop);
     }
 }
@@ -250,6 +273,61 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
         assert!(
             without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"),
             "episode {index} as planned: {:?}",
+            without.velocity_stop
+        );
+    }
+}
+
+/// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
+/// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
+/// turning parcel and a levelled tool take off that path, and A4 (106, 160) or A5 (165) of a
+/// `warehouse` carry ran past its limit by up to 5 %. The carry's clock now slows above 97 %
+/// (`limits.carry_governor_onset`) and the phases after it start later.
+#[test]
+fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(106, 8.731), (160, 3.949), (165, 4.608)] {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.limits.carry_governor_onset = 1.0);
+        assert!(
+            without.velocity_stop.as_ref().is_some_and(|v| (v.joint == "A4" || v.joint == "A5") && v.phase == "carry"),
+            "episode {index} without the governor: {:?}",
+            without.velocity_stop
+        );
+    }
+}
+
+/// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
+/// its level bottom, and its low corner met the floor while the carry still brought it down and
+/// sideways: the floor turned it back against the torsional friction, whose impulse spun the
+/// tools (episode 33: both A7 from 0.3 to 1.8 and 2.6 rad/s within one control step, the low
+/// corner at the floor). Now the carry ends with that corner above the floor and the release
+/// lowers the parcel at most at `schedule.set_down_speed`.
+#[test]
+fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(33, 2.412), (66, 4.225)] {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_speed = 0.0);
+        assert!(
+            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7" && v.phase == "carry"),
+            "episode {index} set down as the carry ends: {:?}",
+            without.velocity_stop
+        );
+    }
+}
+
+/// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
+/// (sized with the believed μ_t) holds less moment than the parcel's weight exerts about the
+/// grasp axis; the parcel turned between the fingertips and dragged the tools (A7). A parcel
+/// turning away from its lift-off orientation now raises the squeeze as sliding does
+/// (`force_closure.turn_onset`, `turn_speed`).
+#[test]
+fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(124, 4.207), (179, 5.998)] {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.force_closure.turn_onset = 4.0);
+        assert!(
+            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7" && v.phase == "carry"),
+            "episode {index} without the turn as slip: {:?}",
             without.velocity_stop
         );
     }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, task_space_torques};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
+use super::governor::CarryClock;
 use super::force_closure::{SqueezeDemand, reference_x, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
 use super::grip::{GripState, HeldParcel};
 use super::hybrid::HybridState;
@@ -42,6 +43,8 @@ pub struct State {
     pub observer: ParcelObserver,
     pub estimator: EstimatorState,
     pub sigma_min: SigmaMinState,
+    /// The carry's clock, slowed by the speed governor.
+    pub carry_clock: CarryClock,
     /// The joint-space move, timed at the first step from where it starts.
     pub joint_move: JointMove,
     /// The phases' start times, fixed at the first step.
@@ -195,6 +198,12 @@ impl Controller {
                 s.grip = GripState::at_lift_off(inputs, &tips);
                 s.estimator.mass_arm = [0.5 * p.estimator.prior_mass_kg; 2];
             }
+            if next == Phase::Release && p.schedule.set_down_speed > 0.0 {
+                // The fingertips lower the parcel over the release's first half (a quintic, peak
+                // 1.875 d/T): slowly enough that a turned parcel's corner meets the floor gently.
+                let depth = s.segments[0].set_down.max(s.segments[1].set_down);
+                s.timeline.lengthen(Phase::Release, 2.0 * 1.875 * depth / p.schedule.set_down_speed);
+            }
             if next == Phase::Retreat && p.schedule.retime_retreat {
                 // The plan timed the retreat from the place pose, but the release leaves each tool
                 // where its contact let go (lowered, levelled, deflected); near the wrist
@@ -204,15 +213,23 @@ impl Controller {
             }
             s.supervisor.phase = next;
         }
-        let timeline = s.timeline;
         let phase = s.supervisor.phase;
         let carrying = phase == Phase::Carry;
+        // The carry's reference at the clock's time; the governor then sets the clock's rate from
+        // the joints' speeds and moves the phases after the carry by what it lost.
+        let carry_time = t - s.timeline.start(Phase::Carry) - s.carry_clock.lag;
+        if carrying && s.supervisor.failure.is_none() {
+            let ratio = plan.speed_ratio(&qd);
+            let advanced = s.carry_clock.advance(ratio, p.limits.carry_governor_onset, h);
+            s.timeline.lengthen(Phase::Carry, s.timeline.duration(Phase::Carry) + h - advanced);
+        }
+        let timeline = s.timeline;
         // The share of the parcel the fingertips carry: whole in the carry, ramped down over the
         // release as the floor takes it.
         let held_share = if matches!(phase, Phase::Carry | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
-        let reference = parcel_reference(plan, &timeline, phase, t);
+        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, s.grip.set_down_raise);
         let m_hat = s.estimator.mass_estimate();
         let adaptive = p.estimator.adaptive;
         let mass = squeeze_mass(p.squeeze_mass, p.squeeze_mass_kg, p.squeeze_margin, carrying, m_hat);
@@ -240,6 +257,9 @@ impl Controller {
         let last_spin_moment = s.grip.moment;
         let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips) } else { 0.0 };
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size };
+        if holding && p.schedule.set_down_speed > 0.0 {
+            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, h);
+        }
         let spin_moment = if holding {
             s.grip.update(&held, inputs, slip, f_eq34, h)
         } else if phase == Phase::Release {
@@ -272,7 +292,7 @@ impl Controller {
         // Estimator and the carry's checks.
         let mut mass_samples = [[0.0; 7]; 2];
         if holding {
-            let (carry_progress, _, _) = plan.carry_scaling(t - timeline.start(Phase::Carry));
+            let (carry_progress, _, _) = plan.carry_scaling(carry_time);
             let ctx = EstimatorContext { params: p, push: &plan.push, carry_progress };
             mass_samples = s.estimator.update(&ctx, evals, inputs, last_spin_moment, h);
             if let Some(why) = carry_failure(&p.failure, inputs.parcel_position[2], reference.position[2], slip) {

@@ -67,6 +67,13 @@ pub struct ForceClosureParams {
     pub slip_onset: f64,
     /// Slip speed above which the parcel counts as sliding (m/s).
     pub slip_speed: f64,
+    /// Turn of the parcel about the grasp axis since lift-off beyond which it counts as turning
+    /// between the fingertips (rad); see [`is_turning`]. π or more switches the turn off as a
+    /// cause of slip.
+    pub turn_onset: f64,
+    /// Turn rate away from the lift-off orientation above which the parcel counts as turning
+    /// (rad/s).
+    pub turn_speed: f64,
     /// Time constant with which sliding raises the internal force toward `safety` times itself
     /// (s).
     pub slip_time: f64,
@@ -87,6 +94,8 @@ impl Default for ForceClosureParams {
             max_internal_force: 600.0,
             slip_onset: 0.006,
             slip_speed: 0.03,
+            turn_onset: 0.03,
+            turn_speed: 0.3,
             slip_time: 0.02,
         }
     }
@@ -133,18 +142,31 @@ pub fn torsional_internal_force(p: &ForceClosureParams, moment: f64) -> f64 {
     (p.safety * moment.abs() / p.mu_torsion).min(p.max_internal_force)
 }
 
-/// The internal force that linear slip demands (N). Eq. 3.4 squeezes for an assumed mass (the
-/// estimate only starts once the parcel is off the floor); a heavier parcel slides between the
-/// fingertips as they lift. While it slides (`slip > slip_onset` and `slip_rate > slip_speed`)
-/// the friction `μ f_i` is saturated, so the load exceeds it and `f_i` must grow past `safety`
-/// times itself: `floor` is raised toward that with time constant `slip_time`, up to
+/// The internal force that slip demands (N). Eq. 3.4 squeezes for an assumed mass (the
+/// estimate only starts once the parcel is off the floor) and the believed μ; a heavier parcel
+/// slides between the fingertips as they lift, and one whose moment about the grasp axis is more
+/// than torsional friction holds at a μ_t below the belief turns between them. While it slides
+/// or turns ([`is_sliding`], [`is_turning`]) a friction is saturated, so `f_i` must grow past
+/// `safety` times itself: `floor` is raised toward that with time constant `slip_time`, up to
 /// `max_internal_force`, and never lowered. The internal force is at least `floor`.
-pub fn slip_internal_force(p: &ForceClosureParams, floor: f64, f_internal: f64, slip: f64, slip_rate: f64, h: f64) -> f64 {
-    if slip <= p.slip_onset || slip_rate <= p.slip_speed {
+pub fn slip_internal_force(p: &ForceClosureParams, floor: f64, f_internal: f64, slipping: bool, h: f64) -> f64 {
+    if !slipping {
         return floor;
     }
     let f = f_internal.max(floor);
     (f + (p.safety - 1.0) * f * h / p.slip_time).min(p.max_internal_force).max(floor)
+}
+
+/// Whether the parcel slides between the fingertips: slipped more than `slip_onset` since
+/// lift-off (m) and still slipping faster than `slip_speed`.
+pub fn is_sliding(p: &ForceClosureParams, slip: f64, slip_rate: f64) -> bool {
+    slip > p.slip_onset && slip_rate > p.slip_speed
+}
+
+/// Whether the parcel turns between the fingertips about the grasp axis: turned more than
+/// `turn_onset` since lift-off (rad) and still turning faster than `turn_speed` away from it.
+pub fn is_turning(p: &ForceClosureParams, spin: f64, spin_rate: f64) -> bool {
+    spin.abs() > p.turn_onset && spin * spin_rate > p.turn_speed * spin.abs()
 }
 
 /// Desired external force on the parcel along +x: feedforward plus PD (eqs. 3.5–3.6), with the
@@ -329,17 +351,27 @@ mod tests {
         // Within the onset, or not sliding: nothing changes.
         assert_eq!(spin_or_slip_free(&p, h), (0.0, 0.0));
         // Sliding: the squeeze grows at (s − 1)/slip_time per second of its value.
-        let f = slip_internal_force(&p, 0.0, 150.0, 0.01, 0.1, h);
+        let f = slip_internal_force(&p, 0.0, 150.0, is_sliding(&p, 0.01, 0.1), h);
         assert!((f - 150.0 * (1.0 + 0.5 * h / p.slip_time)).abs() < 1e-9, "{f}");
         let mut floor = 0.0;
         for _ in 0..1000 {
-            floor = slip_internal_force(&p, floor, 150.0, 0.01, 0.1, h);
+            floor = slip_internal_force(&p, floor, 150.0, true, h);
         }
         assert_eq!(floor, p.max_internal_force);
     }
 
+    #[test]
+    fn a_parcel_turning_away_from_its_lift_off_orientation_counts_as_slipping() {
+        let p = ForceClosureParams::default();
+        assert!(is_turning(&p, 0.05, 0.5) && is_turning(&p, -0.05, -0.5));
+        assert!(!is_turning(&p, 0.02, 0.5), "within the onset");
+        assert!(!is_turning(&p, 0.05, 0.2), "too slow");
+        assert!(!is_turning(&p, 0.05, -0.5), "turning back toward level");
+        assert!(!is_turning(&ForceClosureParams { turn_onset: std::f64::consts::PI, ..p }, 3.0, 5.0), "off");
+    }
+
     fn spin_or_slip_free(p: &ForceClosureParams, h: f64) -> (f64, f64) {
-        (slip_internal_force(p, 0.0, 150.0, 0.002, 0.5, h), slip_internal_force(p, 0.0, 150.0, 0.02, 0.0, h))
+        (slip_internal_force(p, 0.0, 150.0, is_sliding(p, 0.002, 0.5), h), slip_internal_force(p, 0.0, 150.0, is_sliding(p, 0.02, 0.0), h))
     }
 
     /// Half-way through the squeeze's ramp (a quarter of the phase) the squeeze is half of

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::force_closure::{ForceClosureParams, slip_internal_force, spin_holding_moment};
+use super::force_closure::{ForceClosureParams, is_sliding, is_turning, slip_internal_force, spin_holding_moment, torsional_internal_force};
 use super::io::Inputs;
 
 /// The grip's state from lift-off to release.
@@ -40,7 +40,19 @@ pub struct GripState {
     /// grasp axis loads the nearer fingertip more: the other arm lifts its side, the heavier side
     /// hangs and its low edge meets the floor before the place. Tilting the line back levels it.
     pub grasp_tilt: f64,
+    /// How far above its place the carry ends (m): a parcel that turned between the fingertips
+    /// reaches below its level half-height, and its low corner would meet the floor while the
+    /// carry still moves it down and sideways; see [`GripState::raise_for_set_down`].
+    pub set_down_raise: f64,
 }
+
+/// A turned parcel's low corner below its level bottom that the set-down ignores (m): about 1°
+/// on a 0.3 m side, what the vision sensor's noise shows on a level parcel.
+pub const SET_DOWN_TILT_TOLERANCE: f64 = 0.002;
+/// How far above the floor the carry leaves a turned parcel's low corner (m).
+pub const SET_DOWN_CLEARANCE: f64 = 0.005;
+/// Time constant with which the raise follows the parcel's turn (s).
+pub const SET_DOWN_RAISE_TIME: f64 = 0.1;
 
 /// What the grip loops need to know of the parcel they hold.
 #[derive(Clone, Copy, Debug)]
@@ -80,9 +92,11 @@ impl GripState {
         let moment = demand.clamp(-capacity, capacity);
         // Anti-windup: integrate only while the contacts can carry the demand.
         let integral = if demand.abs() <= capacity { integral } else { self.integral };
-        // A parcel sliding between the fingertips needs more squeeze than eq. 3.4 gave it.
+        // A parcel sliding or turning between the fingertips needs more squeeze than it has.
         let slip_rate = (slip - self.last_slip) / h;
-        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34, slip, slip_rate, h);
+        // Turning as slip holds the parcel's orientation too: part of the spin loop.
+        let slipping = is_sliding(fc, slip, slip_rate) || (fc.spin_bandwidth > 0.0 && is_turning(fc, spin, rate));
+        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, demand)), slipping, h);
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         let wrist_turn = self.wrist_turn - level_rate * spin * h;
@@ -91,6 +105,24 @@ impl GripState {
         *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
         moment
     }
+}
+
+impl GripState {
+    /// Follow the raise of the carry's end that keeps the low corner of the believed box `size`,
+    /// turned by `quat` (`[w, x, y, z]`), [`SET_DOWN_CLEARANCE`] above the floor.
+    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], h: f64) {
+        let drop = corner_drop(quat, size);
+        let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
+        self.set_down_raise += (target - self.set_down_raise) * (h / SET_DOWN_RAISE_TIME).min(1.0);
+    }
+}
+
+/// How far below its level bottom a box of `size` turned by the unit quaternion `quat`
+/// (`[w, x, y, z]`) reaches (m): its vertical half-extent `½ Σ |R_zk| s_k` less `½ s_z`.
+pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
+    let [w, x, y, z] = *quat;
+    let row_z = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
+    0.5 * (row_z.iter().zip(size).map(|(r, s)| r.abs() * s).sum::<f64>() - size[2])
 }
 
 /// Parcel (y, z) relative to the midpoint of the fingertips.
@@ -127,6 +159,29 @@ fn twist_angle(reference: &[f64; 4], now: &[f64; 4], k: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_turned_box_reaches_below_its_level_bottom_and_the_carry_ends_above_it() {
+        let size = [0.2, 0.4, 0.3];
+        assert!(corner_drop(&[1.0, 0.0, 0.0, 0.0], &size).abs() < 1e-15);
+        // Turned 0.1 rad about x: ½ (0.4 sin 0.1 + 0.3 cos 0.1) − 0.15.
+        let (c, s) = (0.05f64.cos(), 0.05f64.sin());
+        let drop = corner_drop(&[c, s, 0.0, 0.0], &size);
+        assert!((drop - (0.5 * (0.4 * 0.1f64.sin() + 0.3 * 0.1f64.cos()) - 0.15)).abs() < 1e-12, "{drop}");
+        // A yaw on the floor does not lift or lower a corner.
+        assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
+        let mut grip = GripState::default();
+        for _ in 0..240 {
+            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 1.0 / 240.0);
+        }
+        assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
+        // Within the sensor's tolerance of level the carry ends at the place.
+        let tiny = 0.004f64;
+        for _ in 0..240 {
+            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 1.0 / 240.0);
+        }
+        assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
+    }
 
     fn about_x(angle: f64) -> [f64; 4] {
         [(0.5 * angle).cos(), (0.5 * angle).sin(), 0.0, 0.0]

@@ -13,6 +13,7 @@
 //! | the parcel's reference per phase, each arm's task-space target | [`reference`] |
 //! | the parcel's pose from a noisy, slow, late sensor | [`observer`] |
 //! | phases, failure detection | [`supervisor`] |
+//! | the carry's speed governor | [`governor`] |
 //! | models, pre-grasp configurations, tool pitch, timeline, reach checks | [`plan`] |
 //! | the typed inputs and outputs | [`io`] |
 //! | the step function: the stages in order, one [`State`] | [`controller`] |
@@ -22,6 +23,7 @@ pub mod chain;
 pub mod controller;
 pub mod estimator;
 pub mod force_closure;
+pub mod governor;
 pub mod grip;
 pub mod hybrid;
 pub mod io;

@@ -13,7 +13,7 @@ use super::timing::{
     joint_segment, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
     time_optimal_profile,
 };
-use super::trajectory::{ParcelReference, TrajectoryParams, quintic_time_scaling};
+use super::trajectory::{ParcelReference, TrajectoryParams, quintic_time_scaling, raise_path_end};
 use crate::model::{Arm, ChainMode, IkOptions, LOCKED_A3_DOFS, se3};
 
 /// Points along the carry at which the reach is checked.
@@ -353,6 +353,18 @@ impl Plan {
             Some(profile) => profile.at(t),
             None => quintic_time_scaling(t, self.durations[3]),
         }
+    }
+
+    /// [`Plan::carry_reference`] with the path's end raised by `raise` (m), see [`raise_path_end`].
+    pub fn carry_reference_raised(&self, t: f64, raise: f64) -> ParcelReference {
+        let (s, ds, dds) = self.carry_scaling(t);
+        raise_path_end(self.carry_reference(t), s, ds, dds, raise)
+    }
+
+    /// The fastest joint of both arms at joint speeds `qd`, as a fraction of its datasheet speed.
+    pub fn speed_ratio(&self, qd: &[SVector<f64, 7>; 2]) -> f64 {
+        let limit = &self.models[0].limits().velocity;
+        qd.iter().flat_map(|qd| qd.iter().zip(limit).map(|(v, l)| v.abs() / l)).fold(0.0, f64::max)
     }
 
     /// The parcel's reference at `t` into the carry: the thesis's quintic over the carry's

@@ -4,21 +4,24 @@
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
+use super::governor::CarryClock;
 use super::hybrid::HybridTarget;
 use super::plan::Plan;
 use super::serde_matrix;
-use super::supervisor::{Phase, Timeline};
+use super::supervisor::Phase;
 use super::trajectory::{ParcelReference, quintic_time_scaling};
 use crate::model::se3;
 
-/// The desired parcel position, velocity and acceleration at time `t` in `phase` of
-/// `timeline`: the carry's path on its timed scaling, and the pick or the place at rest before
-/// and after it.
-pub fn parcel_reference(plan: &Plan, timeline: &Timeline, phase: Phase, t: f64) -> ParcelReference {
+/// The desired parcel position, velocity and acceleration in `phase`: in the carry the path's
+/// timed scaling at `carry_time` on the governor's `clock`, its end raised by `raise` (m); the
+/// place, so raised, at the release (which lowers from there) and at rest after it; the pick
+/// before the carry.
+pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &CarryClock, raise: f64) -> ParcelReference {
     let traj = &plan.params.trajectory;
     match phase {
-        Phase::Carry => plan.carry_reference(t - timeline.start(Phase::Carry)),
-        Phase::Release | Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
+        Phase::Carry => clock.scale(plan.carry_reference_raised(carry_time, raise)),
+        Phase::Release => ParcelReference { position: [traj.place[0], traj.place[1], traj.place[2] + raise], ..Default::default() },
+        Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
         _ => ParcelReference { position: traj.pick, ..Default::default() },
     }
 }

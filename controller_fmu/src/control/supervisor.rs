@@ -32,6 +32,10 @@ pub struct Schedule {
     /// Time the retreat again where the release left the tools, and lengthen it if the
     /// planned duration would take a joint past its bound from there.
     pub retime_retreat: bool,
+    /// Peak speed at which the release lowers the parcel onto the floor (m/s), lengthening the
+    /// release where it must; the carry then ends with a turned parcel's low corner above the
+    /// floor. 0: the carry ends at the place and the release keeps its planned duration.
+    pub set_down_speed: f64,
 }
 
 impl Default for Schedule {
@@ -50,6 +54,7 @@ impl Default for Schedule {
             clearance: 0.10,
             contact_gap: 0.003,
             retime_retreat: true,
+            set_down_speed: 0.1,
         }
     }
 }

@@ -62,6 +62,9 @@ pub struct TimingLimits {
     /// between the fingertips disturbs most: over 200 `thesis` parcels in `fastest` timing (seed
     /// 1, the estimate's prior 4 kg) 19.5 % stopped at a velocity limit with 0.92, 5 % with 0.85.
     pub fastest_carry_velocity_fraction: f64,
+    /// Fraction of the datasheet joint velocity above which the carry's clock slows (the speed
+    /// governor, [`governor`](super::governor)), in (0, 1]; 1 switches it off.
+    pub carry_governor_onset: f64,
     /// Joint acceleration bounds A1…A7 (rad/s²).
     pub acceleration: [f64; 7],
     /// Joint jerk bounds A1…A7 of the joint-space move (rad/s³).
@@ -80,6 +83,7 @@ impl Default for TimingLimits {
             velocity_fraction: 0.95,
             fastest_velocity_fraction: 0.92,
             fastest_carry_velocity_fraction: 0.85,
+            carry_governor_onset: 0.97,
             acceleration: [8.0, 8.0, 10.0, 10.0, 12.0, 15.0, 15.0],
             jerk: [40.0, 40.0, 50.0, 50.0, 60.0, 75.0, 75.0],
             torque_fraction: 0.8,

@@ -110,9 +110,40 @@ impl TrajectoryParams {
     }
 }
 
+/// The reference `r` at path parameter `s` (`ds = ṡ`, `dds = s̈`) with the path's end raised by
+/// `raise` (m): `z + raise·σ(s)`, σ a quintic from 0 at mid-way (the top of the lift) to 1 at
+/// the end, so the raise only shortens the descent.
+pub fn raise_path_end(r: ParcelReference, s: f64, ds: f64, dds: f64, raise: f64) -> ParcelReference {
+    let (sigma, d_sigma, dd_sigma) = quintic_time_scaling(s - 0.5, 0.5);
+    let mut r = r;
+    r.position[2] += raise * sigma;
+    r.velocity[2] += raise * d_sigma * ds;
+    r.acceleration[2] += raise * (dd_sigma * ds * ds + d_sigma * dds);
+    r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_raised_end_is_the_derivative_of_its_position_and_leaves_the_lift_alone() {
+        let traj = TrajectoryParams::default();
+        let raised = |t: f64| {
+            let (s, ds, dds) = quintic_time_scaling(t, traj.duration);
+            raise_path_end(traj.reference(t), s, ds, dds, 0.03)
+        };
+        assert_eq!(raised(0.5 * traj.duration).position, traj.reference(0.5 * traj.duration).position);
+        assert!((raised(traj.duration).position[2] - (traj.place[2] + 0.03)).abs() < 1e-15);
+        let d = 1e-5;
+        // Mid-way (k = 20) the raise's jerk jumps, and the central difference is first order there.
+        for k in (1..40).filter(|&k| k != 20) {
+            let t = k as f64 * traj.duration / 40.0;
+            let (r, rp, rm) = (raised(t), raised(t + d), raised(t - d));
+            assert!(((rp.position[2] - rm.position[2]) / (2.0 * d) - r.velocity[2]).abs() < 1e-7, "v at {t}");
+            assert!(((rp.velocity[2] - rm.velocity[2]) / (2.0 * d) - r.acceleration[2]).abs() < 1e-5, "a at {t}");
+        }
+    }
 
     #[test]
     fn time_scaling_hits_its_end_points_at_rest() {
