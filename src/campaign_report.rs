@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 11] = [
+pub const FIXES: [Fix; 13] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -556,6 +556,31 @@ pub const FIXES: [Fix; 11] = [
         ablation: "force_closure.turn_onset = 4.0",
         ablate: |p| p.force_closure.turn_onset = 4.0,
         test: "a_parcel_turning_between_the_fingertips_is_squeezed_harder",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "set-down-aim",
+        class: "Turned parcels levelling off the place",
+        mode: "missed_target",
+        cause: "A parcel still turned about the grasp axis when its low edge meets the floor levels by pivoting on that edge, which stays \
+                where it landed: its centre moved by about ½ s_z sin θ along y, a centimetre or two for a tall parcel turned a few degrees",
+        fix: "The carry ends short of the place along y by that shift (from the measured orientation and the believed size, \
+              `schedule.aim_set_down`), so the parcel comes to rest at the place once level",
+        ablation: "schedule.aim_set_down = false",
+        ablate: |p| p.schedule.aim_set_down = false,
+        test: "a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "release-x-loop",
+        class: "Releases drifting along the push",
+        mode: "missed_target",
+        cause: "Both tools are force-controlled along the push, and the x loop (eq. 3.6) that places the parcel ran in the carry only: through \
+                the release, lengthened by the slow set-down, the pair drifted together along x as the squeeze faded",
+        fix: "The x loop runs on through the release toward the place, faded with the squeeze (`force_closure.release_x_loop`)",
+        ablation: "force_closure.release_x_loop = false",
+        ablate: |p| p.force_closure.release_x_loop = false,
+        test: "the_release_keeps_placing_the_parcel_along_the_push",
     },
 ];
 

@@ -30,17 +30,13 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         assert!(rel < 0.05, "m̂ rapier {} vs MuJoCo {}", ra.mass_estimate_kg, mj.mass_estimate_kg);
         assert!(ra.max_slip_m < 0.01, "rapier slip {}", ra.max_slip_m);
         // The carry's peak squeeze, rapier over MuJoCo. Measured: 0.985 in the default case
-        // (84.1 against 85.4 N). rapier's rigid contacts spike at lift-off, and the slip loop
-        // answers a spike with more squeeze: in fig. 4.2's non-adaptive case the ratio was 1.267
-        // (115.5 against 91.2 N) at the configured tool pitch; at the pitch issue 13's timing
-        // chooses for the 2 s carry it was 1.022 (84.7 against 82.9 N), and since the wrists level
-        // the parcel (issue 15) it is 1.461 (125.6 against 86.0 N): rapier's peak is one step at
-        // touch-down, the end of the carry's descent (78 N on either side; the same step read
-        // 84.7 N with the wrists' target fixed); since the fingertips level the parcel's pitch
-        // 1.520 (128.1 against 84.3 N), the same one step at touch-down (t = 6.2375 s, 0.16 s
-        // before the carry's end; 78 N on either side). Each pinned within ±0.05.
+        // (84.1 against 85.4 N); in fig. 4.2's non-adaptive case 1.469 (123.8 against 84.2 N):
+        // rapier's rigid contacts spike for one step at touch-down, the end of the carry's
+        // descent (78 N on either side), and the slip loop answers the spike with more squeeze.
+        // The spike moves with every change to the carry's end (the history of the number is in
+        // the commits). Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
-        let measured = if row.case.group == "fig-4.2" { 1.520 } else { 0.985 };
+        let measured = if row.case.group == "fig-4.2" { 1.469 } else { 0.985 };
         assert!(
             (ratio - measured).abs() < 0.05,
             "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",

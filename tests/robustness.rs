@@ -4,6 +4,7 @@
 
 use parcel_lift::envelope::Envelope;
 use parcel_lift::experiments::run_scenario;
+use parcel_lift::master::Summary;
 
 /// Episode `index` of the `thesis` envelope at seed 1: its drawn mass and CoM (checked, so a
 /// change to the draws cannot swap the parcel under the test) and its summary.
@@ -45,6 +46,26 @@ fn saved_by_the_fix(
     assert!(with.velocity_stop.is_none() && with.success, "episode {index}: {:?}: {:?}", with.failure, with.failure_detail);
     ablate(&mut sc.controller);
     run_scenario(&sc).expect("runs").summary
+}
+
+/// Episodes `cases` (index, drawn mass) of the `warehouse` envelope at seed 1: each placed inside
+/// the limits, and `fails_without` its fix taken out by `ablate`.
+fn warehouse_saved(cases: &[(u64, f64)], ablate: impl Fn(&mut controller_fmu::control::Params), fails_without: impl Fn(&Summary) -> bool) {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for &(index, mass) in cases {
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, &ablate);
+        assert!(fails_without(&without), "episode {index} without the fix: {:?} {:?} {:?}", without.failure, without.velocity_stop, without.placement.error_m);
+    }
+}
+
+/// Whether `s` was stopped in the carry by one of `joints` past its datasheet speed.
+fn stopped_in_the_carry(s: &Summary, joints: &[&str]) -> bool {
+    s.velocity_stop.as_ref().is_some_and(|v| v.phase == "carry" && joints.contains(&v.joint.as_str()))
+}
+
+/// Whether `s` missed the place, by more than `bound` (m, its sign the side) along axis `k`.
+fn missed_by(s: &Summary, k: usize, bound: f64) -> bool {
+    s.failure.as_deref() == Some("missed_target") && s.placement.error_m[k] * bound.signum() > bound.abs()
 }
 
 /// The release. A parcel whose CoM is off the grasp axis in y turns the tools about the push
@@ -94,8 +115,10 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// descent and the wrists, loaded with that moment, whipped (A7 past its limit,
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
 /// Since the set-down keeps a turned parcel's corner off the floor until the release lowers it
-/// slowly, the wrists no longer whip without the levelling, but the parcel, still turned, lands
-/// 12.1 mm short in y (`missed_target`).
+/// slowly, the wrists no longer whip without the levelling, and since the carry ends short of the
+/// place by what a turned parcel's levelling on the floor adds, the unlevelled parcel is placed
+/// too: 6.0 mm off (before that aim 12.1 mm short in y, `missed_target`), against 1.5 mm
+/// levelled, turned 0.12 rad against 0.06.
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
     let run = |rate: f64| table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |c| c.force_closure.wrist_level_rate = rate);
@@ -103,8 +126,8 @@ fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_l
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
     assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
     let fixed = run(0.0);
-    assert_eq!(fixed.failure.as_deref(), Some("missed_target"), "{:?}", fixed.failure_detail);
-    assert!(fixed.placement.error_m[1] < -0.01, "{:?}", fixed.placement.error_m);
+    assert!(fixed.final_position_error_m > 3.0 * s.final_position_error_m, "{} vs {}", fixed.final_position_error_m, s.final_position_error_m);
+    assert!(fixed.max_parcel_spin_rad > 1.5 * s.max_parcel_spin_rad, "{} vs {}", fixed.max_parcel_spin_rad, s.max_parcel_spin_rad);
 }
 
 /// The fingertips level the parcel. Table 4.6's 7 kg parcel with its CoM 0.075 m along the
@@ -243,15 +266,15 @@ fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
 }
 
 /// The `fastest` carry's velocity margin. TOPP-RA rides the velocity bound from the lift on;
-/// a parcel still settling between the fingertips (5–6 kg, CoM 5 cm off) disturbs the tracking,
+/// a parcel still settling between the fingertips (7.1 and 7.5 kg here) disturbs the tracking,
 /// and A4 overshot the reference's 92 % by more than 8 %. Timed for 85 % it stays inside.
 #[test]
 fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
     use controller_fmu::control::timing::TimingMode;
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(4, 5.634), (11, 5.089)] {
+    for (index, mass) in [(17, 7.136), (155, 7.464)] {
         let fastest = |sc: &mut parcel_lift::master::Scenario| sc.controller.trajectory.timing = TimingMode::Fastest;
-        // The carry's speed governor saves 4 too: pinned as it came, without it.
+        // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| {
             c.limits.fastest_carry_velocity_fraction = c.limits.fastest_velocity_fraction;
             c.limits.carry_governor_onset = 1.0;
@@ -280,20 +303,12 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 
 /// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
-/// turning parcel and a levelled tool take off that path, and A4 (106, 160) or A5 (165) of a
+/// turning parcel and a levelled tool take off that path, and A4 (64, 248) or A5 (165) of a
 /// `warehouse` carry ran past its limit by up to 5 %. The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(106, 8.731), (160, 3.949), (165, 4.608)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.limits.carry_governor_onset = 1.0);
-        assert!(
-            without.velocity_stop.as_ref().is_some_and(|v| (v.joint == "A4" || v.joint == "A5") && v.phase == "carry"),
-            "episode {index} without the governor: {:?}",
-            without.velocity_stop
-        );
-    }
+    warehouse_saved(&[(64, 8.481), (165, 4.608), (248, 8.533)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
@@ -304,15 +319,7 @@ fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
 /// lowers the parcel at most at `schedule.set_down_speed`.
 #[test]
 fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
-    let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(33, 2.412), (66, 4.225)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_speed = 0.0);
-        assert!(
-            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7" && v.phase == "carry"),
-            "episode {index} set down as the carry ends: {:?}",
-            without.velocity_stop
-        );
-    }
+    warehouse_saved(&[(33, 2.412), (66, 4.225)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
@@ -322,13 +329,26 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// (`force_closure.turn_onset`, `turn_speed`).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(124, 4.207), (179, 5.998)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.force_closure.turn_onset = 4.0);
-        assert!(
-            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7" && v.phase == "carry"),
-            "episode {index} without the turn as slip: {:?}",
-            without.velocity_stop
-        );
-    }
+    warehouse_saved(&[(179, 5.998), (509, 7.776)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
+}
+
+/// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
+/// floor levels by pivoting on that edge, which stays where it landed: its centre moves by
+/// `½s_z sin θ` along y (episode 97: 19.0 mm short of the place in y, 0.29 m tall, turned by
+/// 9°). The carry now ends that much short of the place (`schedule.aim_set_down`).
+#[test]
+fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
+    warehouse_saved(&[(97, 3.962), (420, 2.352)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+}
+
+/// The release holds x. Along the push both tools are force-controlled, and the x loop
+/// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
+/// the slow set-down) the pair drifted together along x as the squeeze faded (episode 930:
+/// 12.2 mm short in x). The loop now runs on through the release, faded with the squeeze
+/// (`force_closure.release_x_loop`).
+#[test]
+fn the_release_keeps_placing_the_parcel_along_the_push() {
+    warehouse_saved(&[(930, 5.707), (1415, 4.057)], |c| c.force_closure.release_x_loop = false, |s| {
+        missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
+    });
 }

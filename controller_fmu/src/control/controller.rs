@@ -229,7 +229,7 @@ impl Controller {
         let held_share = if matches!(phase, Phase::Carry | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
-        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, s.grip.set_down_raise);
+        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.grip.set_down_offset(p.schedule.aim_set_down));
         let m_hat = s.estimator.mass_estimate();
         let adaptive = p.estimator.adaptive;
         let mass = squeeze_mass(p.squeeze_mass, p.squeeze_mass_kg, p.squeeze_margin, carrying, m_hat);

@@ -77,6 +77,9 @@ pub struct ForceClosureParams {
     /// Time constant with which sliding raises the internal force toward `safety` times itself
     /// (s).
     pub slip_time: f64,
+    /// Run the x loop (eq. 3.6) on through the release toward the place, faded with the
+    /// squeeze.
+    pub release_x_loop: bool,
 }
 
 impl Default for ForceClosureParams {
@@ -97,6 +100,7 @@ impl Default for ForceClosureParams {
             turn_onset: 0.03,
             turn_speed: 0.3,
             slip_time: 0.02,
+            release_x_loop: true,
         }
     }
 }
@@ -254,6 +258,8 @@ pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     };
     let external = match d.phase {
         Phase::Carry => external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v),
+        // Both tools are force-controlled along x: without the loop the pair drifts together.
+        Phase::Release if p.release_x_loop => external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v),
         _ => 0.0,
     };
     let ramp = squeeze_ramp(d.phase, d.since, d.phase_duration);
@@ -403,6 +409,10 @@ mod tests {
         assert!((carry.push[0] - carry.push[1] - carry.external).abs() < 1e-12);
         let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d });
         assert!((release.internal - 0.5 * torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{release:?}");
+        // The x loop runs on through the release, faded with the squeeze.
+        assert!((release.external - 0.5 * carry.external).abs() < 1e-12, "{release:?}");
+        let unheld = ForceClosureParams { release_x_loop: false, ..p };
+        assert_eq!(squeeze_and_push(&unheld, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d }).external, 0.0);
         assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }).push, [0.0; 2]);
         // An arm that can push 100 N with the x force's 25 N on it leaves 75 N each: 150 N of squeeze.
         let capped = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, push_capacity: [100.0, 400.0], ..d });

@@ -13,7 +13,7 @@ use super::timing::{
     joint_segment, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
     time_optimal_profile,
 };
-use super::trajectory::{ParcelReference, TrajectoryParams, quintic_time_scaling, raise_path_end};
+use super::trajectory::{ParcelReference, TrajectoryParams, move_path_end, quintic_time_scaling};
 use crate::model::{Arm, ChainMode, IkOptions, LOCKED_A3_DOFS, se3};
 
 /// Points along the carry at which the reach is checked.
@@ -355,10 +355,10 @@ impl Plan {
         }
     }
 
-    /// [`Plan::carry_reference`] with the path's end raised by `raise` (m), see [`raise_path_end`].
-    pub fn carry_reference_raised(&self, t: f64, raise: f64) -> ParcelReference {
+    /// [`Plan::carry_reference`] with the path's end moved by `offset` (m), see [`move_path_end`].
+    pub fn carry_reference_moved(&self, t: f64, offset: &[f64; 3]) -> ParcelReference {
         let (s, ds, dds) = self.carry_scaling(t);
-        raise_path_end(self.carry_reference(t), s, ds, dds, raise)
+        move_path_end(self.carry_reference(t), s, ds, dds, offset)
     }
 
     /// The fastest joint of both arms at joint speeds `qd`, as a fraction of its datasheet speed.

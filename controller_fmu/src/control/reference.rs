@@ -13,14 +13,14 @@ use super::trajectory::{ParcelReference, quintic_time_scaling};
 use crate::model::se3;
 
 /// The desired parcel position, velocity and acceleration in `phase`: in the carry the path's
-/// timed scaling at `carry_time` on the governor's `clock`, its end raised by `raise` (m); the
-/// place, so raised, at the release (which lowers from there) and at rest after it; the pick
-/// before the carry.
-pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &CarryClock, raise: f64) -> ParcelReference {
+/// timed scaling at `carry_time` on the governor's `clock`, its end moved by `set_down` (m);
+/// the place, so moved, at the release (which lowers from there) and at rest after it; the
+/// pick before the carry.
+pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &CarryClock, set_down: &[f64; 3]) -> ParcelReference {
     let traj = &plan.params.trajectory;
     match phase {
-        Phase::Carry => clock.scale(plan.carry_reference_raised(carry_time, raise)),
-        Phase::Release => ParcelReference { position: [traj.place[0], traj.place[1], traj.place[2] + raise], ..Default::default() },
+        Phase::Carry => clock.scale(plan.carry_reference_moved(carry_time, set_down)),
+        Phase::Release => ParcelReference { position: [0, 1, 2].map(|k| traj.place[k] + set_down[k]), ..Default::default() },
         Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
         _ => ParcelReference { position: traj.pick, ..Default::default() },
     }

@@ -36,6 +36,9 @@ pub struct Schedule {
     /// release where it must; the carry then ends with a turned parcel's low corner above the
     /// floor. 0: the carry ends at the place and the release keeps its planned duration.
     pub set_down_speed: f64,
+    /// Lower a turned parcel short of the place along y by how far its centre moves as it
+    /// levels on its low edge, so that it comes to rest at the place.
+    pub aim_set_down: bool,
 }
 
 impl Default for Schedule {
@@ -55,6 +58,7 @@ impl Default for Schedule {
             contact_gap: 0.003,
             retime_retreat: true,
             set_down_speed: 0.1,
+            aim_set_down: true,
         }
     }
 }

@@ -110,15 +110,17 @@ impl TrajectoryParams {
     }
 }
 
-/// The reference `r` at path parameter `s` (`ds = ṡ`, `dds = s̈`) with the path's end raised by
-/// `raise` (m): `z + raise·σ(s)`, σ a quintic from 0 at mid-way (the top of the lift) to 1 at
-/// the end, so the raise only shortens the descent.
-pub fn raise_path_end(r: ParcelReference, s: f64, ds: f64, dds: f64, raise: f64) -> ParcelReference {
+/// The reference `r` at path parameter `s` (`ds = ṡ`, `dds = s̈`) with the path's end moved by
+/// `offset` (m): `p + offset·σ(s)`, σ a quintic from 0 at mid-way (the top of the lift) to 1 at
+/// the end, so a raise only shortens the descent.
+pub fn move_path_end(r: ParcelReference, s: f64, ds: f64, dds: f64, offset: &[f64; 3]) -> ParcelReference {
     let (sigma, d_sigma, dd_sigma) = quintic_time_scaling(s - 0.5, 0.5);
     let mut r = r;
-    r.position[2] += raise * sigma;
-    r.velocity[2] += raise * d_sigma * ds;
-    r.acceleration[2] += raise * (dd_sigma * ds * ds + d_sigma * dds);
+    for (k, d) in offset.iter().enumerate() {
+        r.position[k] += d * sigma;
+        r.velocity[k] += d * d_sigma * ds;
+        r.acceleration[k] += d * (dd_sigma * ds * ds + d_sigma * dds);
+    }
     r
 }
 
@@ -131,7 +133,7 @@ mod tests {
         let traj = TrajectoryParams::default();
         let raised = |t: f64| {
             let (s, ds, dds) = quintic_time_scaling(t, traj.duration);
-            raise_path_end(traj.reference(t), s, ds, dds, 0.03)
+            move_path_end(traj.reference(t), s, ds, dds, &[0.0, -0.01, 0.03])
         };
         assert_eq!(raised(0.5 * traj.duration).position, traj.reference(0.5 * traj.duration).position);
         assert!((raised(traj.duration).position[2] - (traj.place[2] + 0.03)).abs() < 1e-15);
