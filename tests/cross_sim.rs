@@ -32,7 +32,7 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         // The carry's peak squeeze, rapier over MuJoCo. Measured: 0.985 in the default case
         // (84.1 against 85.4 N); in fig. 4.2's non-adaptive case 1.469 (123.8 against 84.2 N):
         // rapier's rigid contacts spike for one step at touch-down, the end of the carry's
-        // descent (78 N on either side), and the slip loop answers the spike with more squeeze.
+        // descent, and the slip loop answers the spike with more squeeze.
         // The spike moves with every change to the carry's end (the history of the number is in
         // the commits). Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;

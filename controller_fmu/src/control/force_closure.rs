@@ -250,18 +250,19 @@ pub fn squeeze_mass(choice: SqueezeMass, fixed: f64, margin: f64, carrying: bool
 /// The squeeze and push of one step. The squeeze carries the weight (eq. 3.4), the moment
 /// (its torsional analogue) and what slip asked for, the last two until release; it ramps up
 /// over the first half of the squeeze phase and down over the release; the x loop (eq. 3.6)
-/// runs during the carry; the split keeps either arm from pulling (eqs. 3.7–3.8).
+/// runs during the carry and, with `release_x_loop`, the release; the split keeps either arm from pulling (eqs. 3.7–3.8).
 pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     let internal = match d.phase {
         Phase::Carry | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
         _ => d.eq34,
     };
-    let external = match d.phase {
-        Phase::Carry => external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v),
-        // Both tools are force-controlled along x: without the loop the pair drifts together.
-        Phase::Release if p.release_x_loop => external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v),
-        _ => 0.0,
+    // Both tools are force-controlled along x: without the loop the pair drifts together.
+    let x_loop = match d.phase {
+        Phase::Carry => true,
+        Phase::Release => p.release_x_loop,
+        _ => false,
     };
+    let external = if x_loop { external_force_x(p, d.x_mass, d.a_desired, d.x_desired - d.x, d.v_desired - d.v) } else { 0.0 };
     let ramp = squeeze_ramp(d.phase, d.since, d.phase_duration);
     let (internal, external) = (internal * ramp, external * ramp);
     // No more squeeze than both arms can push with the x force on top: past it a joint saturates.
