@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 13] = [
+pub const FIXES: [Fix; 14] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -569,6 +569,19 @@ pub const FIXES: [Fix; 13] = [
         ablation: "schedule.aim_set_down = false",
         ablate: |p| p.schedule.aim_set_down = false,
         test: "a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "a3-hold",
+        class: "A1 ringing where A1 and A3 align",
+        mode: "velocity_limit",
+        cause: "The locked-A3 chain holds A3 with a PD scaled by M₃₃, but with the chain's joints free its torque accelerates A3 by M₃₃/S times the PD's \
+                (S = M₃₃ − M₃₆ M₆⁻¹ M₆₃); where the carry takes A2 near 0 with A1 and A3 nearly coaxial, M₃₃/S passes 12 and the hold rings at the \
+                Nyquist frequency, A1 with it",
+        fix: "The hold's PD is scaled by M₃₃ but at most 8 S (`hybrid.a3_hold_ratio`); at the campaigns' median M₃₃/S of about 5 nothing changes",
+        ablation: "hybrid.a3_hold_ratio = 0.0",
+        ablate: |p| p.hybrid.a3_hold_ratio = 0.0,
+        test: "the_a3_hold_does_not_ring_where_a1_and_a3_align",
     },
     Fix {
         envelope: "warehouse",

@@ -341,6 +341,22 @@ fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
     warehouse_saved(&[(97, 3.962), (420, 2.352)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
+/// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
+/// M₃₃, but the chain's free joints turn its torque into an A3 acceleration M₃₃/S times the PD's
+/// (S the Schur complement of the chain's M₆ in M). Where the carry passes A2 ≈ 0.15 with A1
+/// near 0, A1 and A3 are nearly coaxial, M₃₃/S reaches 13.6, and the hold rang at the Nyquist
+/// frequency until A1 passed its datasheet speed (thesis episode 1963: A1 at 1.067×). The hold's
+/// scale is now bounded by 8 S (`hybrid.a3_hold_ratio`).
+#[test]
+fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
+    let thesis = Envelope::load("thesis").expect("built in");
+    for (index, mass) in [(1963, 5.053), (1208, 7.435)] {
+        let without = saved_by_the_fix(&thesis, index, mass, |_| {}, |c| c.hybrid.a3_hold_ratio = 0.0);
+        assert!(stopped_in_the_carry(&without, &["A1"]), "thesis episode {index} without the bound: {:?} {:?}", without.failure, without.velocity_stop);
+    }
+    warehouse_saved(&[(91, 2.955), (355, 5.108)], |c| c.hybrid.a3_hold_ratio = 0.0, |s| stopped_in_the_carry(s, &["A1"]));
+}
+
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episode 930:

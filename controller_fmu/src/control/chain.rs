@@ -3,7 +3,7 @@
 //! six with A3 held, or all seven with a posture task in the null space), or hold (gravity
 //! compensation and damping, after a failure).
 
-use nalgebra::{SVector, Vector6};
+use nalgebra::{SMatrix, SVector, Vector6};
 
 use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_singular_value};
 use super::hybrid::{HybridError, HybridState, HybridTarget, hybrid_torques};
@@ -75,7 +75,7 @@ pub fn task_space_torques(
             // A3 coupling, and the 240 Hz loop then rings), plus a PD on its residual angle.
             let qdd = scatter(&factor.solve(&(r.total - dynamics.bias)), &LOCKED_A3_DOFS);
             ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd)[0];
-            fb[A3] = eval.mass_matrix[(A3, A3)] * (-j.kp * eval.q[A3] - j.kd * eval.qd[A3]);
+            fb[A3] = a3_hold_inertia(&eval.mass_matrix, &factor, gains.a3_hold_ratio) * (-j.kp * eval.q[A3] - j.kd * eval.qd[A3]);
             Ok(ArmTorques { feedforward: ff, feedback: fb, pose_error: Some(r.pose_error), sigma_min: sigma(&|| smallest_singular_value(&dynamics.jacobian_body)) })
         }
         ChainMode::Full7 => {
@@ -87,6 +87,20 @@ pub fn task_space_torques(
             Ok(ArmTorques { feedforward: ff, feedback: r.total - ff, pose_error: Some(r.pose_error), sigma_min: sigma(&|| smallest_singular_value(&dynamics.jacobian_body)) })
         }
     }
+}
+
+/// A3's inertia with the locked chain's joints free to move, S = M₃₃ − M₃₆ M₆⁻¹ M₆₃ (the Schur
+/// complement of the chain's M₆ in M), from `chain`, the chain's Cholesky factor.
+pub fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &FixedCholesky<6>) -> f64 {
+    let coupling = SVector::<f64, 6>::from_fn(|i, _| m[(LOCKED_A3_DOFS[i], A3)]);
+    m[(A3, A3)] - coupling.dot(&chain.solve(&coupling))
+}
+
+/// The inertia that scales the A3 hold's PD: M₃₃, at most `ratio` times
+/// [`a3_free_chain_inertia`] (`ratio` 0: M₃₃). The PD's torque accelerates A3 by M₃₃/S times
+/// what it asks, so bounding the scale bounds the loop's gain near the A1–A3 alignment.
+fn a3_hold_inertia(m: &SMatrix<f64, 7, 7>, chain: &FixedCholesky<6>, ratio: f64) -> f64 {
+    if ratio > 0.0 { m[(A3, A3)].min(ratio * a3_free_chain_inertia(m, chain)) } else { m[(A3, A3)] }
 }
 
 #[cfg(test)]
@@ -131,6 +145,26 @@ mod tests {
             let u = task_space_torques(&p, &mut again, &e, &target, &SVector::from(q), 1.0 / 240.0, false).unwrap();
             assert_eq!((u.feedforward, u.feedback, u.sigma_min), (t.feedforward, t.feedback, None));
         }
+    }
+
+    /// S is A3's inertia with the chain free: 1/(M⁻¹)₃₃. Near A2 = 0 (A1 and A3 nearly coaxial)
+    /// it is a small part of M₃₃, and the hold's scale is bounded by it; elsewhere M₃₃ stands.
+    #[test]
+    fn the_a3_hold_is_bounded_by_a3s_inertia_with_the_chain_free() {
+        let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
+        let at = |q2: f64| {
+            let m = *arm.state(&SVector::from([0.1, q2, 0.0, -1.9, -0.15, 0.93, 0.8])).mass_matrix();
+            let chain = FixedCholesky::new(&SMatrix::<f64, 6, 6>::from_fn(|i, j| m[(LOCKED_A3_DOFS[i], LOCKED_A3_DOFS[j])])).unwrap();
+            let s = a3_free_chain_inertia(&m, &chain);
+            assert!((s * m.try_inverse().unwrap()[(A3, A3)] - 1.0).abs() < 1e-9, "S {s}");
+            (m[(A3, A3)], s, a3_hold_inertia(&m, &chain, 8.0))
+        };
+        let (m33, s, hold) = at(0.15);
+        assert!(m33 / s > 12.0, "M33/S {}", m33 / s);
+        assert_eq!(hold, 8.0 * s);
+        let (m33, s, hold) = at(0.8);
+        assert!(m33 / s < 8.0, "M33/S {}", m33 / s);
+        assert_eq!(hold, m33);
     }
 
     /// A squeeze ramped down faster than the contact relaxes measures more than it asks for;

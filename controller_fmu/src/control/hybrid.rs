@@ -49,6 +49,11 @@ pub struct HybridGains {
     /// A fingertip can only push: the force integral may take the desired push back to zero
     /// but not below, K_fi ∫F_e ≥ −F_d (not in the thesis).
     pub unilateral_force: bool,
+    /// Bound on the A3 hold's gain, as a multiple of A3's inertia with the chain's joints free
+    /// (the Schur complement S = M₃₃ − M₃₆ M₆⁻¹ M₆₃); 0: the hold scales its PD by M₃₃ (not in
+    /// the thesis). The chain turns the hold's torque into an A3 acceleration M₃₃/S times the
+    /// PD's, and S falls toward 0 where A2 → 0 makes A1 and A3 coaxial.
+    pub a3_hold_ratio: f64,
 }
 
 impl HybridGains {
@@ -63,6 +68,7 @@ impl HybridGains {
         integral_limit: 1.0,
         force_integral_limit: 1000.0,
         unilateral_force: false,
+        a3_hold_ratio: 0.0,
     };
 }
 
@@ -81,6 +87,9 @@ impl Default for HybridGains {
     ///   off the parcel); the integral term does the tracking (K_fi = 60: the measured push stays
     ///   within 4 % of the desired one through a 5 kg carry, against 11 % with the thesis's 20),
     ///   and damping along the push softens the first contact.
+    /// * A3 hold: its PD (joint K_d h = 1/6) rings at the Nyquist frequency once M₃₃/S passes
+    ///   about 12 (13.6 near A2 = 0.15 in thesis episode 1963, seed 1); along the campaigns'
+    ///   carries M₃₃/S is about 5 at the median, so a bound of 8 acts only near that singularity.
     fn default() -> Self {
         Self {
             kp: [1600.0, 1600.0, 10000.0, 1600.0, 1600.0, 1600.0],
@@ -92,6 +101,7 @@ impl Default for HybridGains {
             integral_limit: 0.02,
             force_integral_limit: 2.0,
             unilateral_force: true,
+            a3_hold_ratio: 8.0,
         }
     }
 }

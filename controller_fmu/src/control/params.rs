@@ -157,6 +157,7 @@ impl Params {
             ("hybrid.force_damping", &[h.force_damping], Bound::NonNegative),
             ("hybrid.integral_limit", &[h.integral_limit], Bound::NonNegative),
             ("hybrid.force_integral_limit", &[h.force_integral_limit], Bound::NonNegative),
+            ("hybrid.a3_hold_ratio", &[h.a3_hold_ratio], Bound::NonNegative),
             ("joint.kp", &[self.joint.kp], Bound::NonNegative),
             ("joint.kd", &[self.joint.kd], Bound::NonNegative),
             ("trajectory.pick", &t.pick, Bound::Finite),
