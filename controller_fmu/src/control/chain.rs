@@ -9,7 +9,7 @@ use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_s
 use super::hybrid::{HybridError, HybridState, HybridTarget, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::Params;
-use crate::model::{ChainMode, FULL7_DOFS, FixedCholesky, LOCKED_A3_DOFS};
+use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS};
 
 /// Index of A3.
 const A3: usize = 2;
@@ -66,7 +66,7 @@ pub fn task_space_torques(
     match params.chain {
         ChainMode::LockedA3 => {
             let dynamics = eval.select(&LOCKED_A3_DOFS);
-            let factor = FixedCholesky::new(&dynamics.mass_matrix).ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+            let factor = Cholesky::new(&dynamics.mass_matrix).ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
             let r = hybrid_torques(gains, state, &dynamics, &factor, target, None, h)?;
             let (mut ff, mut fb) = scatter_torques(&r, &LOCKED_A3_DOFS);
             // A3 held at 0: its torque carries the reaction of the other joints' commanded
@@ -80,7 +80,7 @@ pub fn task_space_torques(
         }
         ChainMode::Full7 => {
             let dynamics = eval.select(&FULL7_DOFS);
-            let factor = FixedCholesky::new(&dynamics.mass_matrix).ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
+            let factor = Cholesky::new(&dynamics.mass_matrix).ok_or(HybridError::MassMatrixNotPositiveDefinite)?;
             let posture_torque = eval.mass_matrix * ((posture - eval.q) * j.kp - eval.qd * j.kd);
             let r = hybrid_torques(gains, state, &dynamics, &factor, target, Some(&posture_torque), h)?;
             let (ff, _) = scatter_torques(&r, &FULL7_DOFS);

@@ -22,7 +22,7 @@
 use nalgebra::{Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use crate::model::{FixedCholesky, se3};
+use crate::model::{Cholesky, gram, se3};
 
 /// Gains of the hybrid controller. Vectors are in twist order `[ω; v]`: the first three act on
 /// orientation, the last three on position.
@@ -218,7 +218,7 @@ pub fn hybrid_torques<const N: usize>(
     gains: &HybridGains,
     state: &mut HybridState,
     arm: &ArmDynamics<N>,
-    mass_factor: &FixedCholesky<N>,
+    mass_factor: &Cholesky<N>,
     target: &HybridTarget,
     posture: Option<&SVector<f64, N>>,
     h: f64,
@@ -227,9 +227,9 @@ pub fn hybrid_torques<const N: usize>(
     let chol = mass_factor;
     // Λ⁻¹ = J_b M⁻¹ J_bᵀ = Yᵀ Y with Y = L⁻¹ J_bᵀ (M = L Lᵀ): half the substitutions of M⁻¹ J_bᵀ.
     let y: SMatrix<f64, N, 6> = chol.solve_lower(&jb.transpose());
-    let lambda_inv: Matrix6<f64> = y.transpose() * y;
+    let lambda_inv: Matrix6<f64> = gram(&y);
     // Λ is only ever applied to vectors: solves with the factor of Λ⁻¹, never its inverse.
-    let lambda = FixedCholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
+    let lambda = Cholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
 
     // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
     let t_bd = se3::trans_inv(&arm.pose) * target.pose;

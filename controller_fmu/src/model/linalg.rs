@@ -1,16 +1,15 @@
 //! A small dense Cholesky factorisation for fixed sizes. nalgebra's generic `Cholesky` costs
 //! ~150 ns for a 7×7 factor and ~600 ns for a 6×6 inverse on the target machine; these plain
 //! row-major loops, with reciprocal pivots and the right-hand sides processed side by side, are
-//! several times faster and keep `Arm::state` + `task_space` within budget.
-//!
-//! [`FixedCholesky`] is the same factorisation in nalgebra's order of operations, for the
-//! controller's hybrid law, whose outputs are nalgebra's bit for bit.
+//! several times faster and keep `Arm::state` + `task_space` and the controller's hybrid law
+//! within budget. They sum in another order than nalgebra, so results differ from its in the
+//! last bits.
 
 use nalgebra::SMatrix;
 
 /// The Cholesky factor `A = L Lᵀ` of a symmetric positive definite N×N matrix.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Cholesky<const N: usize> {
+pub struct Cholesky<const N: usize> {
     /// L, row-major: `l[i][k]`, zero above the diagonal.
     l: [[f64; N]; N],
     /// `1 / L_ii`.
@@ -20,7 +19,8 @@ pub(super) struct Cholesky<const N: usize> {
 impl<const N: usize> Cholesky<N> {
     /// Factors A, reading only its lower triangle; `None` if A is not positive definite or not
     /// finite.
-    pub(super) fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
+    #[inline]
+    pub fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
         let mut l = [[0.0; N]; N];
         let mut inv_diag = [0.0; N];
         for j in 0..N {
@@ -39,12 +39,14 @@ impl<const N: usize> Cholesky<N> {
     }
 
     /// A factor of NaNs: what a non-finite matrix factors into, so that NaN propagates.
-    pub(super) fn nan() -> Self {
+    #[inline]
+    pub fn nan() -> Self {
         Self { l: [[f64::NAN; N]; N], inv_diag: [f64::NAN; N] }
     }
 
     /// `L⁻¹ B` (forward substitution).
-    pub(super) fn solve_lower<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+    #[inline]
+    pub fn solve_lower<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
         let mut rows = to_rows(b);
         for i in 0..N {
             for k in 0..i {
@@ -60,7 +62,8 @@ impl<const N: usize> Cholesky<N> {
     }
 
     /// `L⁻ᵀ B` (back substitution).
-    pub(super) fn solve_lower_transpose<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+    #[inline]
+    pub fn solve_lower_transpose<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
         let mut rows = to_rows(b);
         for i in (0..N).rev() {
             for k in i + 1..N {
@@ -76,127 +79,34 @@ impl<const N: usize> Cholesky<N> {
     }
 
     /// `A⁻¹ B`.
-    pub(super) fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
+    #[inline]
+    pub fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
         self.solve_lower_transpose(&self.solve_lower(b))
     }
 
     /// `A⁻¹ = L⁻ᵀ L⁻¹`, exactly symmetric.
-    pub(super) fn inverse(&self) -> SMatrix<f64, N, N> {
+    #[inline]
+    pub fn inverse(&self) -> SMatrix<f64, N, N> {
         let l_inv = self.solve_lower(&SMatrix::<f64, N, N>::identity());
         let inv = l_inv.transpose() * l_inv;
         (inv + inv.transpose()) * 0.5
     }
 }
 
-/// The Cholesky factor `A = L Lᵀ` of a symmetric positive definite N×N matrix, computed and
-/// applied in `nalgebra::Cholesky`'s order of operations (0.35: each column updated by axpys of
-/// the previous ones and divided by its pivot; forward substitution by axpys, back substitution
-/// by dot products summed from zero), so its results are nalgebra's bit for bit, on fixed-size
-/// arrays instead of nalgebra's dynamically sized views (about a third of the instructions).
-/// The controller's torques depend on these bits; [`Cholesky`] sums in another order.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FixedCholesky<const N: usize> {
-    /// L, column-major: `l[j][i]` = L_ij, read only on and below the diagonal.
-    l: [[f64; N]; N],
-}
-
-impl<const N: usize> FixedCholesky<N> {
-    /// Factors A, reading only its lower triangle; `None` if A is not positive definite or not
-    /// finite (as `nalgebra::Matrix::cholesky`).
-    #[inline]
-    pub fn new(a: &SMatrix<f64, N, N>) -> Option<Self> {
-        let mut l = a.data.0;
-        for j in 0..N {
-            for k in 0..j {
-                let factor = -l[k][j];
-                let col_k = l[k];
-                for i in j..N {
-                    l[j][i] += factor * col_k[i];
-                }
-            }
-            let diag = l[j][j];
-            // nalgebra: refused if zero, else `try_sqrt` (refused below zero and for NaN).
-            if diag.is_nan() || diag <= 0.0 {
-                return None;
-            }
-            let denom = diag.sqrt();
-            l[j][j] = denom;
-            for x in &mut l[j][j + 1..] {
-                *x /= denom;
-            }
-        }
-        Some(Self { l })
-    }
-
-    /// `A⁻¹ B` (`nalgebra::Cholesky::solve`).
-    #[inline]
-    pub fn solve<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
-        let mut x = b.data.0;
-        for column in &mut x {
-            self.solve_column(column);
-        }
-        SMatrix::from_data(nalgebra::ArrayStorage(x))
-    }
-
-    /// `L⁻¹ B`, the forward substitution alone: with `Y = L⁻¹ Jᵀ`, `J A⁻¹ Jᵀ = Yᵀ Y`.
-    #[inline]
-    pub fn solve_lower<const C: usize>(&self, b: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
-        let mut x = b.data.0;
-        for column in &mut x {
-            self.forward_column(column);
-        }
-        SMatrix::from_data(nalgebra::ArrayStorage(x))
-    }
-
-    /// `L⁻ᵀ Y`, the back substitution alone: `A⁻¹ B = L⁻ᵀ (L⁻¹ B)`.
-    #[inline]
-    pub fn solve_lower_transpose<const C: usize>(&self, y: &SMatrix<f64, N, C>) -> SMatrix<f64, N, C> {
-        let mut x = y.data.0;
-        for column in &mut x {
-            self.back_column(column);
-        }
-        SMatrix::from_data(nalgebra::ArrayStorage(x))
-    }
-
-    /// `A⁻¹` (`nalgebra::Cholesky::inverse`: the solve of the identity).
-    #[inline]
-    pub fn inverse(&self) -> SMatrix<f64, N, N> {
-        self.solve(&SMatrix::<f64, N, N>::identity())
-    }
-
-    /// `L⁻ᵀ L⁻¹ b` in place: nalgebra's `solve_lower_triangular_unchecked_mut`, then
-    /// `ad_solve_lower_triangular_unchecked_mut`.
-    #[inline]
-    fn solve_column(&self, b: &mut [f64; N]) {
-        self.forward_column(b);
-        self.back_column(b);
-    }
-
-    /// `L⁻¹ b` in place.
-    #[inline]
-    fn forward_column(&self, b: &mut [f64; N]) {
-        let l = &self.l;
-        for i in 0..N {
-            let coeff = b[i] / l[i][i];
-            b[i] = coeff;
-            for k in i + 1..N {
-                b[k] += -coeff * l[i][k];
-            }
+/// `Yᵀ Y`, exactly symmetric: the lower triangle by dot products of Y's columns, mirrored
+/// (with `Y = L⁻¹ Jᵀ`, `J A⁻¹ Jᵀ = Yᵀ Y`).
+#[inline]
+pub fn gram<const N: usize, const C: usize>(y: &SMatrix<f64, N, C>) -> SMatrix<f64, C, C> {
+    let columns = &y.data.0;
+    let mut g = SMatrix::<f64, C, C>::zeros();
+    for j in 0..C {
+        for i in j..C {
+            let v = dot(&columns[i], &columns[j]);
+            g[(i, j)] = v;
+            g[(j, i)] = v;
         }
     }
-
-    /// `L⁻ᵀ b` in place.
-    #[inline]
-    fn back_column(&self, b: &mut [f64; N]) {
-        let l = &self.l;
-        for i in (0..N).rev() {
-            let mut dot = 0.0;
-            for k in i + 1..N {
-                dot += l[i][k] * b[k];
-            }
-            b[i] = (b[i] - dot) / l[i][i];
-        }
-    }
+    g
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -243,40 +153,12 @@ mod tests {
         assert!(Cholesky::<3>::nan().solve(&nalgebra::Vector3::new(1.0, 2.0, 3.0)).iter().all(|x| x.is_nan()));
     }
 
-    /// The fixed-size factor, its solves and its inverse equal nalgebra's bit for bit, on 6×6
-    /// and 7×7 matrices of very different conditioning (including ones with zeros), and it
-    /// refuses what nalgebra refuses.
     #[test]
-    fn fixed_cholesky_is_nalgebras_bit_for_bit() {
-        fn check<const N: usize>(rng: &mut ChaCha8Rng) {
-            for k in 0..500 {
-                let mut b = SMatrix::<f64, N, N>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-                if k % 5 == 0 {
-                    b[(N - 1, 0)] = 0.0;
-                    b[(1, 1)] = 0.0;
-                }
-                let scale = 10f64.powi(rng.random_range(-6..6));
-                let a = b * b.transpose() * scale + SMatrix::<f64, N, N>::identity() * 10f64.powi(rng.random_range(-9..0));
-                let ours = FixedCholesky::new(&a).expect("spd");
-                let theirs = a.cholesky().expect("spd");
-                let rhs = SMatrix::<f64, N, 6>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-                let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(ours.solve(&rhs).as_slice()), bits(theirs.solve(&rhs).as_slice()));
-                let v = SMatrix::<f64, N, 1>::from_fn(|_, _| rng.random_range(-1.0..1.0));
-                assert_eq!(bits(ours.solve(&v).as_slice()), bits(theirs.solve(&v).as_slice()));
-                assert_eq!(bits(ours.inverse().as_slice()), bits(theirs.inverse().as_slice()));
-                // The two halves of the solve, one after the other, are the solve.
-                assert_eq!(bits(ours.solve_lower_transpose(&ours.solve_lower(&rhs)).as_slice()), bits(ours.solve(&rhs).as_slice()));
-            }
-            let mut bad = SMatrix::<f64, N, N>::identity();
-            for x in [-1.0, 0.0, -0.0, f64::NAN] {
-                bad[(N - 1, N - 1)] = x;
-                assert_eq!(FixedCholesky::new(&bad).is_none(), bad.cholesky().is_none(), "{x}");
-                assert!(FixedCholesky::new(&bad).is_none());
-            }
-        }
+    fn gram_is_the_symmetric_transpose_product() {
         let mut rng = ChaCha8Rng::seed_from_u64(51);
-        check::<6>(&mut rng);
-        check::<7>(&mut rng);
+        let y = SMatrix::<f64, 7, 6>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        let g = gram(&y);
+        assert_eq!(g, g.transpose());
+        assert!((g - y.transpose() * y).amax() < 1e-14);
     }
 }

@@ -51,7 +51,7 @@ pub use dynamics::{ModelState, TaskSpace};
 pub use error::{ModelError, SingularError};
 pub use ik::{IkError, IkOptions};
 pub use kinematics::{Kinematics, SingularValueBounds};
-pub use linalg::FixedCholesky;
+pub use linalg::{Cholesky, gram};
 pub use urdf::{ChainJoint, ChainMode, DEFAULT_TIP, FULL7_DOFS, JointLimits, LOCKED_A3_DOFS, SerialChain};
 
 /// The iiwa 14 URDF of this repository (`models/iiwa14.urdf`), embedded so the FMU carries a
