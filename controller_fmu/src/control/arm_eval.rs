@@ -47,14 +47,14 @@ impl ArmEval {
             bias_robot += c;
         }
         let mass_matrix_robot = *state.mass_matrix();
-        let payload_inertia = state.payload_mass_matrix();
-        let inertia_payload = if payload.inertia { payload.mass } else { 0.0 };
+        // eq. 3.40; without the payload's inertia M̂ is M_robot (no zero multiple of J_vᵀ J_v added).
+        let mass_matrix = if payload.inertia { mass_matrix_robot + state.payload_mass_matrix() * payload.mass } else { mass_matrix_robot };
         Self {
             q: *kin.theta(),
             qd: *qd,
             pose: *kin.pose_world(),
             jacobian_body: *kin.jacobian_body(),
-            mass_matrix: mass_matrix_robot + payload_inertia * inertia_payload, // eq. 3.40
+            mass_matrix,
             bias: bias_robot + payload.unit_weight * payload.mass,             // eq. 3.41
             mass_matrix_robot,
             bias_robot,

@@ -230,36 +230,58 @@ impl<const N: usize> Arm<N> {
         gravity_base: &Vector3<f64>,
         f_tip: &Vector6<f64>,
     ) -> SVector<f64, N> {
+        let mut tau = self.newton_euler(state, theta_dot, Some(theta_ddot), Some(gravity_base));
+        tau += state.kinematics.jacobian_body.transpose() * f_tip;
+        tau
+    }
+
+    /// The recursive Newton–Euler passes in {s}, the terms of a `None` θ̈ or gravity left out
+    /// (not multiplied by zero): the outward pass of twists `V_i = V_{i−1} + S_i θ̇_i` and
+    /// accelerations `V̇_i = V̇_{i−1} + S_i θ̈_i + ad_{V_i} S_i θ̇_i` from `V̇₀ = [0; −g]`, each
+    /// body's wrench `𝓘_i V̇_i − ad_{V_i}ᵀ 𝓘_i V_i`, and the inward pass
+    /// `τ_i = S_iᵀ Σ_{k ≥ i} wrench_k`.
+    #[inline]
+    fn newton_euler(
+        &self,
+        state: &ModelState<N>,
+        theta_dot: &SVector<f64, N>,
+        theta_ddot: Option<&SVector<f64, N>>,
+        gravity_base: Option<&Vector3<f64>>,
+    ) -> SVector<f64, N> {
         let js = &state.kinematics.jacobian_space;
         let mut twist = Vector6::zeros();
-        let mut accel = stack(&Vector3::zeros(), &(-gravity_base));
+        let mut accel = gravity_base.map_or_else(Vector6::zeros, |g| stack(&Vector3::zeros(), &(-g)));
         let mut wrench = [Vector6::zeros(); N];
         for i in 0..N {
             let s = js.column(i).into_owned();
             twist += s * theta_dot[i];
             // Ṡ_i = ad_{V_i} S_i
-            accel += s * theta_ddot[i] + ad_mul(&twist, &s) * theta_dot[i];
+            accel += ad_mul(&twist, &s) * theta_dot[i];
+            if let Some(qdd) = theta_ddot {
+                accel += s * qdd[i];
+            }
             let h = self.momentum(state, i, &twist);
             wrench[i] = self.momentum(state, i, &accel) - ad_transpose_mul(&twist, &h);
         }
         let mut transmitted = Vector6::zeros();
-        let mut tau = state.kinematics.jacobian_body.transpose() * f_tip;
+        let mut tau = SVector::<f64, N>::zeros();
         for i in (0..N).rev() {
             transmitted += wrench[i];
-            tau[i] += js.column(i).dot(&transmitted);
+            tau[i] = js.column(i).dot(&transmitted);
         }
         tau
     }
 
     /// `c(θ, θ̇)`, the Coriolis and centrifugal torques (dropped by the thesis, eq. 3.19; add them
-    /// at the caller to keep them): inverse dynamics at θ̈ = 0 without gravity.
+    /// at the caller to keep them): inverse dynamics at θ̈ = 0 without gravity, whose terms are
+    /// left out rather than computed as zeros.
     pub fn coriolis_forces(&self, state: &ModelState<N>, theta_dot: &SVector<f64, N>) -> SVector<f64, N> {
-        self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &Vector3::zeros(), &Vector6::zeros())
+        self.newton_euler(state, theta_dot, None, None)
     }
 
     /// `c(θ, θ̇) + g(θ)`: MuJoCo's `qfrc_bias`.
     pub fn bias_forces(&self, state: &ModelState<N>, theta_dot: &SVector<f64, N>) -> SVector<f64, N> {
-        self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &self.gravity_base, &Vector6::zeros())
+        self.newton_euler(state, theta_dot, None, Some(&self.gravity_base))
     }
 
     /// Forward dynamics (eq. 3.32 with Coriolis):
@@ -271,7 +293,7 @@ impl<const N: usize> Arm<N> {
         tau: &SVector<f64, N>,
         f_tip: &Vector6<f64>,
     ) -> SVector<f64, N> {
-        let bias = self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &self.gravity_base, f_tip);
+        let bias = self.bias_forces(state, theta_dot) + state.kinematics.jacobian_body.transpose() * f_tip;
         state.solve_mass(&(tau - bias))
     }
 }
