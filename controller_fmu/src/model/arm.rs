@@ -7,7 +7,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
 
 use super::error::ModelError;
-use super::se3::{is_rigid_transform, rotation, skew, translation};
+use super::se3::{is_rigid_transform, rotation, translation};
 use super::urdf::{ChainMode, DEFAULT_TIP, SerialChain};
 use super::IIWA14_URDF;
 
@@ -39,14 +39,11 @@ impl<const N: usize> Limits<N> {
     }
 }
 
-/// A joint's screw axis at θ = 0 in {s}: unit direction ω̂, a point q on it, and `[ω̂]`, `[ω̂]²`
-/// for Rodrigues' formula.
+/// A joint's screw axis at θ = 0 in {s}: unit direction ω̂ and a point q on it.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct JointAxis {
     pub(super) omega: Vector3<f64>,
     pub(super) point: Vector3<f64>,
-    pub(super) skew: Matrix3<f64>,
-    pub(super) skew2: Matrix3<f64>,
 }
 
 /// A body's inertia: mass, its CoM frame `M_i` at θ = 0 in {s}, and the rotational inertia about
@@ -104,9 +101,8 @@ impl<const N: usize> Arm<N> {
             let s = &joints[i].screw_space;
             let omega = Vector3::new(s[0], s[1], s[2]);
             let v = Vector3::new(s[3], s[4], s[5]);
-            let k = skew(&omega);
             // v = −ω × q = q × ω; the point on the axis nearest the origin is q = ω × v.
-            JointAxis { omega, point: omega.cross(&v), skew: k, skew2: k * k }
+            JointAxis { omega, point: omega.cross(&v) }
         });
         let bodies = std::array::from_fn(|i| Body {
             mass: joints[i].mass(),

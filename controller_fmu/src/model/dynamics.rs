@@ -160,15 +160,17 @@ impl<const N: usize> Arm<N> {
     /// Never panics: M is positive definite for finite θ (construction requires every body to
     /// have positive mass and inertia); a non-finite θ gives NaN throughout.
     pub fn state(&self, theta: &SVector<f64, N>) -> ModelState<N> {
-        let kinematics = self.kinematics(theta);
-        let link_inertia = std::array::from_fn(|i| {
-            let r = kinematics.link_rotation[i];
-            r * self.bodies[i].inertia * r.transpose()
-        });
+        // Built in place and filled: a `ModelState` is 2.6 kB, and assembling it from parts
+        // copied them in.
+        let mut state = ModelState {
+            kinematics: self.kinematics(theta),
+            link_inertia: [Matrix3::zeros(); N],
+            mass_matrix: SMatrix::zeros(),
+            gravity_forces: SVector::zeros(),
+        };
+        let ModelState { kinematics, link_inertia, mass_matrix, gravity_forces } = &mut state;
         let js = &kinematics.jacobian_space;
         let gravity = &self.gravity_base;
-        let mut mass_matrix = SMatrix::<f64, N, N>::zeros();
-        let mut gravity_forces = SVector::<f64, N>::zeros();
         // Composite of bodies j…n about the base origin: mass, first moment, rotational inertia.
         let mut mass = 0.0;
         let mut first_moment = Vector3::zeros();
@@ -176,8 +178,10 @@ impl<const N: usize> Arm<N> {
         for j in (0..N).rev() {
             let m = self.bodies[j].mass;
             let c = kinematics.link_com[j];
+            link_inertia[j] = rotate_inertia(&kinematics.link_rotation[j], &self.bodies[j].inertia);
             mass += m;
             first_moment += c * m;
+            // Body j's inertia about the base origin (parallel axes): I_j + m (|c|² I − c cᵀ).
             inertia += link_inertia[j] + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
             let s = js.column(j).into_owned();
             let (w, v) = (angular(&s), linear(&s));
@@ -191,12 +195,7 @@ impl<const N: usize> Arm<N> {
             // eq. 3.20: g_j = −S_jᵀ [h × g; m g]
             gravity_forces[j] = -(w.dot(&first_moment.cross(gravity)) + v.dot(&(gravity * mass)));
         }
-        ModelState {
-            kinematics,
-            link_inertia,
-            mass_matrix,
-            gravity_forces,
-        }
+        state
     }
 
     /// `M(θ)` alone (eq. 3.33); use [`state`](Self::state) when more is needed at the same θ.
@@ -296,6 +295,22 @@ impl<const N: usize> Arm<N> {
         let bias = self.bias_forces(state, theta_dot) + state.kinematics.jacobian_body.transpose() * f_tip;
         state.solve_mass(&(tau - bias))
     }
+}
+
+/// `R I Rᵀ`: a rotational inertia given in a body's axes, in those of the frame R maps them to;
+/// exactly symmetric (the upper triangle by dot products of `R I`'s rows with R's, mirrored).
+#[inline]
+fn rotate_inertia(r: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Matrix3<f64> {
+    let ri = r * inertia;
+    let mut out = Matrix3::zeros();
+    for i in 0..3 {
+        for j in i..3 {
+            let v = ri[(i, 0)] * r[(j, 0)] + ri[(i, 1)] * r[(j, 1)] + ri[(i, 2)] * r[(j, 2)];
+            out[(i, j)] = v;
+            out[(j, i)] = v;
+        }
+    }
+    out
 }
 
 #[cfg(test)]

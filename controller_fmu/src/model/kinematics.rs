@@ -89,51 +89,57 @@ impl<const N: usize> Kinematics<N> {
 
 impl<const N: usize> Arm<N> {
     /// Tip pose, Jacobians and link frames at θ, in one pass of N exponentials.
+    #[inline]
     pub fn kinematics(&self, theta: &SVector<f64, N>) -> Kinematics<N> {
+        // Built in place and filled: assembling it from parts copied them in.
+        let mut kin = Kinematics {
+            theta: *theta,
+            pose: Matrix4::identity(),
+            pose_world: Matrix4::identity(),
+            jacobian_space: SMatrix::zeros(),
+            jacobian_body: SMatrix::zeros(),
+            link_rotation: [Matrix3::zeros(); N],
+            link_com: [Vector3::zeros(); N],
+        };
         // (r, p): the running product P_{i} = e^{[S₁]θ₁}⋯e^{[S_i]θ_i} as rotation and translation.
         let mut r = Matrix3::identity();
         let mut p = Vector3::zeros();
-        let mut w_s = SMatrix::<f64, 3, N>::zeros();
-        let mut v_s = SMatrix::<f64, 3, N>::zeros();
-        let mut link_rotation = [Matrix3::zeros(); N];
-        let mut link_com = [Vector3::zeros(); N];
         for i in 0..N {
             let axis = &self.axes[i];
-            // S_i(θ) = Ad_{P_{i−1}} S_i: direction R ω̂, through the moved point R q + p.
+            // S_i(θ) = Ad_{P_{i−1}} S_i: direction w = R ω̂, through the moved point R q + p.
             let w = r * axis.omega;
             let q = r * axis.point + p;
-            w_s.set_column(i, &w);
-            v_s.set_column(i, &q.cross(&w));
-            // P_i = P_{i−1} e^{[S_i]θ_i}, e^{[S_i]θ} = (R_e, (I − R_e) q) (Rodrigues).
+            kin.jacobian_space.fixed_view_mut::<3, 1>(0, i).copy_from(&w);
+            kin.jacobian_space.fixed_view_mut::<3, 1>(3, i).copy_from(&q.cross(&w));
+            // P_i = P_{i−1} e^{[S_i]θ_i}, e^{[S_i]θ} = (R_e, (I − R_e) q) with Rodrigues'
+            // R_e = I + sin θ [ω̂] + (1 − cos θ) [ω̂]². As R [ω̂] = [w] R and [ω̂]² = ω̂ω̂ᵀ − I,
+            // R R_e = cos θ R + sin θ [w] R + (1 − cos θ) w ω̂ᵀ, column by column.
             let (s, c) = theta[i].sin_cos();
-            r *= Matrix3::identity() + axis.skew * s + axis.skew2 * (1.0 - c);
+            let mut turned = Matrix3::zeros();
+            for k in 0..3 {
+                let rk = r.column(k).into_owned();
+                turned.set_column(k, &(rk * c + w.cross(&rk) * s + w * ((1.0 - c) * axis.omega[k])));
+            }
+            r = turned;
             p = q - r * axis.point;
             // Link frame T_si = P_i M_i.
             let body = &self.bodies[i];
-            link_rotation[i] = r * body.rotation_home;
-            link_com[i] = r * body.com_home + p;
+            kin.link_rotation[i] = r * body.rotation_home;
+            kin.link_com[i] = r * body.com_home + p;
         }
         let r_sb = r * self.home_rotation;
         let p_sb = r * self.home_translation + p;
-        let pose = transform(&r_sb, &p_sb);
+        kin.pose = transform(&r_sb, &p_sb);
+        kin.pose_world = self.base * kin.pose;
         // J_b = Ad_{T_sb⁻¹} J_s: ω_b = Rᵀ ω_s, v_b = Rᵀ (v_s + ω_s × p).
         let r_bs = r_sb.transpose();
-        let mut jacobian_space = SMatrix::<f64, 6, N>::zeros();
-        let mut jacobian_body = SMatrix::<f64, 6, N>::zeros();
-        jacobian_space.fixed_rows_mut::<3>(0).copy_from(&w_s);
-        jacobian_space.fixed_rows_mut::<3>(3).copy_from(&v_s);
-        jacobian_body.fixed_rows_mut::<3>(0).copy_from(&(r_bs * w_s));
-        let p_cross = super::se3::skew(&p_sb);
-        jacobian_body.fixed_rows_mut::<3>(3).copy_from(&(r_bs * (v_s - p_cross * w_s)));
-        Kinematics {
-            theta: *theta,
-            pose,
-            pose_world: self.base * pose,
-            jacobian_space,
-            jacobian_body,
-            link_rotation,
-            link_com,
+        for i in 0..N {
+            let s = kin.jacobian_space.column(i);
+            let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+            kin.jacobian_body.fixed_view_mut::<3, 1>(0, i).copy_from(&(r_bs * w));
+            kin.jacobian_body.fixed_view_mut::<3, 1>(3, i).copy_from(&(r_bs * (v + w.cross(&p_sb))));
         }
+        kin
     }
 
     /// `T_sb(θ)`, the tip pose in the base frame (MR `FKinSpace`). Use
