@@ -67,7 +67,7 @@ impl ArmEval {
     /// it a joint saturates and the wrist, whose torque is then short of the contact's, whips.
     pub fn push_capacity(&self, push: &Vector3<f64>, torque_bound: &[f64; 7]) -> f64 {
         let r = self.pose.fixed_view::<3, 3>(0, 0);
-        let per_newton = self.jacobian_body.transpose() * crate::model::se3::stack(&Vector3::zeros(), &(r.transpose() * push));
+        let per_newton = self.jacobian_body.tr_mul(&crate::model::se3::stack(&Vector3::zeros(), &r.tr_mul(push)));
         (0..7)
             .filter(|&j| per_newton[j].abs() > 1e-9)
             .map(|j| (torque_bound[j] - self.bias[j].abs()).max(0.0) / per_newton[j].abs())

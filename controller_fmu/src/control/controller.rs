@@ -167,10 +167,12 @@ impl Controller {
                 last.qd = *qd;
             }
         }
-        // The big per-arm values are built in their own bindings and used by reference: an
-        // array literal `[state(…), state(…)]` (or `[0, 1].map(…)`) builds them elsewhere and
-        // copies them in (2.6 kB each; that memcpy was an eighth of the step's time).
-        let (model0, model1) = (plan.models[0].state(&q[0]), plan.models[1].state(&q[1]));
+        // The big per-arm values are built in their own bindings, one `let` each, and used by
+        // reference: an array literal `[state(…), state(…)]` (or `[0, 1].map(…)`, or a tuple)
+        // builds them elsewhere and copies them in (2.6 kB each; that memcpy was an eighth of
+        // the step's time).
+        let model0 = plan.models[0].state(&q[0]);
+        let model1 = plan.models[1].state(&q[1]);
         let models = [&model0, &model1];
 
         let tips = models.map(|m| crate::model::se3::translation(m.kinematics().pose_world()));
@@ -246,7 +248,8 @@ impl Controller {
             let coriolis = p.coriolis.then(|| plan.models[arm].coriolis_forces(models[arm], &qd[arm]));
             ArmEval::new(models[arm], &qd[arm], coriolis, &payload(arm))
         };
-        let (eval0, eval1) = (eval(0), eval(1));
+        let eval0 = eval(0);
+        let eval1 = eval(1);
         let evals = [&eval0, &eval1];
         // The squeezed parcel moves with the fingertips along x.
         let parcel_vx = 0.5 * evals.iter().map(|e| e.fingertip_velocity().x).sum::<f64>();

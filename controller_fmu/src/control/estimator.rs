@@ -132,10 +132,10 @@ pub fn payload_regressor(
     fingertip_radius: f64,
     accel_minus_gravity: &Vector3<f64>,
 ) -> SVector<f64, 7> {
-    let rt = se3::rotation(pose_world).transpose();
-    let f = rt * accel_minus_gravity;
-    let contact = rt * push * fingertip_radius;
-    jacobian_body.transpose() * se3::stack(&contact.cross(&f), &f)
+    let r = se3::rotation(pose_world);
+    let f = r.tr_mul(accel_minus_gravity);
+    let contact = r.tr_mul(push) * fingertip_radius;
+    jacobian_body.tr_mul(&se3::stack(&contact.cross(&f), &f))
 }
 
 /// What one arm did in the last step, for differencing: its torque, joint velocity and
@@ -203,7 +203,7 @@ impl EstimatorState {
             // moment about the grasp axis that the last step asked for.
             let moment = rotation.transpose() * Vector3::x() * (0.5 * spin_moment);
             let f_tip = f_tip + se3::stack(&moment, &Vector3::zeros());
-            let residual = last.tau - e.bias_robot - e.jacobian_body.transpose() * f_tip - e.mass_matrix_robot * qdd;
+            let residual = last.tau - e.bias_robot - e.jacobian_body.tr_mul(&f_tip) - e.mass_matrix_robot * qdd;
             // φ = J_vᵀ Rᵀ (a_tip − g): the payload's inertia and weight (eq. 3.38), with the tip's
             // acceleration differenced from its velocity rather than taken as J_v θ̈, which
             // drops J̇θ̇ (4 % of m̂ at the 2 s trajectory's turns).

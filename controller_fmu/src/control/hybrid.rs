@@ -232,12 +232,11 @@ pub fn hybrid_torques<const N: usize>(
     let lambda = Cholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
 
     // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
-    let t_bd = se3::trans_inv(&arm.pose) * target.pose;
+    let t_bd = se3::relative_transform(&arm.pose, &target.pose);
     let pose_error = se3::log_se3(&t_bd);
     let twist = jb * arm.joint_velocity;
-    let ad_bd = se3::adjoint(&t_bd);
-    let twist_error = ad_bd * target.twist - twist;
-    let twist_rate = ad_bd * target.twist_rate;
+    let twist_error = se3::adjoint_mul(&t_bd, &target.twist) - twist;
+    let twist_rate = se3::adjoint_mul(&t_bd, &target.twist_rate);
 
     let rotation = se3::rotation(&arm.pose);
     let a = target.push_direction.map(|d| constraint_body(&rotation, &d));
@@ -275,14 +274,13 @@ pub fn hybrid_torques<const N: usize>(
         }
     };
 
-    let jt = jb.transpose();
-    let feedforward = jt * wrench_ff + arm.bias;
-    let feedback = jt * (wrench_fb + se3::stack(&target.moment, &Vector3::zeros()));
+    let feedforward = jb.tr_mul(&wrench_ff) + arm.bias;
+    let feedback = jb.tr_mul(&(wrench_fb + se3::stack(&target.moment, &Vector3::zeros())));
     let mut total = feedforward + feedback;
     if let Some(tau0) = posture {
         // Dynamically consistent null-space projection: (I − J_bᵀ J̄ᵀ) τ0, J̄ = M⁻¹ J_bᵀ Λ.
         let m_inv_jt = chol.solve_lower_transpose(&y);
-        total += tau0 - jt * lambda.solve(&(m_inv_jt.transpose() * tau0));
+        total += tau0 - jb.tr_mul(&lambda.solve(&m_inv_jt.tr_mul(tau0)));
     }
     Ok(HybridTorques { total, feedforward, feedback, pose_error })
 }

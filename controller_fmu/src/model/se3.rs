@@ -99,6 +99,21 @@ pub fn rpy_to_rotation(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
     rz * ry * rx
 }
 
+/// `T_a⁻¹ T_b = [R_aᵀ R_b, R_aᵀ (p_b − p_a); 0, 1]` without forming the inverse: for `T_a = T_sa`
+/// and `T_b = T_sb`, the pose `T_ab` of {b} in {a}.
+pub fn relative_transform(t_a: &Matrix4<f64>, t_b: &Matrix4<f64>) -> Matrix4<f64> {
+    let r_a = rotation(t_a);
+    transform(&r_a.tr_mul(&rotation(t_b)), &r_a.tr_mul(&(translation(t_b) - translation(t_a))))
+}
+
+/// `Ad_T V = [R ω; p × R ω + R v]` of a twist `V = [ω; v]` without forming the 6×6 adjoint.
+#[inline]
+pub fn adjoint_mul(t: &Matrix4<f64>, v: &Vector6<f64>) -> Vector6<f64> {
+    let r = rotation(t);
+    let w = r * angular(v);
+    stack(&w, &(translation(t).cross(&w) + r * linear(v)))
+}
+
 /// The 6×6 adjoint `Ad_T = [R, 0; [p]R, R]` of `T = (R, p)`: maps a twist in frame {b} to {a}
 /// for `T = T_ab` (MR `Adjoint`). Its transpose maps wrenches from {a} to {b}.
 pub fn adjoint(t: &Matrix4<f64>) -> Matrix6<f64> {
@@ -387,6 +402,9 @@ mod tests {
             assert!((twist_to_se3(&(ad(&v) * w)) - bracket).amax() < 1e-14);
             assert!((ad_mul(&v, &w) - ad(&v) * w).norm() < 1e-15);
             assert!((ad_transpose_mul(&v, &w) - ad(&v).transpose() * w).norm() < 1e-15);
+            // Without the 6×6 adjoint or the inverse: Ad_T V and T_a⁻¹ T_b.
+            assert!((adjoint_mul(&a, &v) - adjoint(&a) * v).norm() < 1e-14);
+            assert!((relative_transform(&a, &b) - trans_inv(&a) * b).amax() < 1e-14);
             // T T⁻¹ = I.
             assert!((a * trans_inv(&a) - Matrix4::identity()).amax() < 1e-14);
         }
