@@ -28,6 +28,7 @@ use super::joint_space::computed_torque;
 use super::observer::ParcelObserver;
 use super::supervisor::{Failure, Phase, SupervisorState, Timeline, carry_failure, place_failure};
 use super::timing::JointMove;
+use crate::model::ModelState;
 
 /// Everything [`Controller::step`] changes, and nothing else: a snapshot is a copy, a restore
 /// an assignment, a reset the default.
@@ -71,6 +72,10 @@ pub struct SigmaMinState {
 pub struct Controller {
     plan: Plan,
     state: State,
+    /// Each arm's model at this step's joint angles ([`Arm::state_into`](crate::model::Arm::state_into)):
+    /// storage that every step writes over before it reads it, not state. Kept here because a
+    /// returned `ModelState` is copied out of the function that built it (2.6 kB an arm).
+    models: [ModelState<7>; 2],
 }
 
 impl Controller {
@@ -91,7 +96,7 @@ impl Controller {
     /// [`ParamError`] for a parameter out of range or a pose out of reach;
     /// [`ParamError::Model`] if the URDF does not give the iiwa's chain.
     pub fn from_urdf(params: Params, urdf: &str) -> Result<Self, ParamError> {
-        Ok(Self { plan: Plan::new(params, urdf)?, state: State::default() })
+        Ok(Self { plan: Plan::new(params, urdf)?, state: State::default(), models: [ModelState::zeros(), ModelState::zeros()] })
     }
 
     /// How each arm's tool points, as the plan chose it for reach and the carry's conditioning
@@ -147,7 +152,7 @@ impl Controller {
 
     /// One control step of length `h`.
     pub fn step(&mut self, inputs: &Inputs, h: f64, out: &mut Outputs) {
-        let Self { plan, state: s } = self;
+        let Self { plan, state: s, models: model_storage } = self;
         let plan: &Plan = plan;
         let p = &plan.params;
         if !inputs.is_finite() || h.is_nan() || h <= 0.0 {
@@ -167,13 +172,14 @@ impl Controller {
                 last.qd = *qd;
             }
         }
-        // The big per-arm values are built in their own bindings, one `let` each, and used by
-        // reference: an array literal `[state(…), state(…)]` (or `[0, 1].map(…)`, or a tuple)
-        // builds them elsewhere and copies them in (2.6 kB each; that memcpy was an eighth of
-        // the step's time).
-        let model0 = plan.models[0].state(&q[0]);
-        let model1 = plan.models[1].state(&q[1]);
-        let models = [&model0, &model1];
+        // The big per-arm values are used by reference: the models are written into the
+        // controller's storage, and the evaluations built in their own bindings, one `let` each
+        // (an array literal `[eval(0), eval(1)]`, `[0, 1].map(…)` or a tuple builds them
+        // elsewhere and copies them in).
+        for (arm, storage) in model_storage.iter_mut().enumerate() {
+            plan.models[arm].state_into(&q[arm], storage);
+        }
+        let models = [&model_storage[0], &model_storage[1]];
 
         let tips = models.map(|m| crate::model::se3::translation(m.kinematics().pose_world()));
 

@@ -107,6 +107,16 @@ impl<const N: usize> TaskSpace<N> {
 }
 
 impl<const N: usize> ModelState<N> {
+    /// All zeros: storage for [`Arm::state_into`] to fill.
+    pub fn zeros() -> Self {
+        Self {
+            kinematics: Kinematics::zeros(),
+            link_inertia: [Matrix3::zeros(); N],
+            mass_matrix: SMatrix::zeros(),
+            gravity_forces: SVector::zeros(),
+        }
+    }
+
     /// The kinematics at this θ: tip pose, J_s, J_b.
     pub fn kinematics(&self) -> &Kinematics<N> {
         &self.kinematics
@@ -160,15 +170,17 @@ impl<const N: usize> Arm<N> {
     /// Never panics: M is positive definite for finite θ (construction requires every body to
     /// have positive mass and inertia); a non-finite θ gives NaN throughout.
     pub fn state(&self, theta: &SVector<f64, N>) -> ModelState<N> {
-        // Built in place and filled: a `ModelState` is 2.6 kB, and assembling it from parts
-        // copied them in.
-        let mut state = ModelState {
-            kinematics: self.kinematics(theta),
-            link_inertia: [Matrix3::zeros(); N],
-            mass_matrix: SMatrix::zeros(),
-            gravity_forces: SVector::zeros(),
-        };
-        let ModelState { kinematics, link_inertia, mass_matrix, gravity_forces } = &mut state;
+        let mut state = ModelState::zeros();
+        self.state_into(theta, &mut state);
+        state
+    }
+
+    /// As [`state`](Self::state), written over every field of `state`: a returned
+    /// `ModelState` (2.6 kB) is copied out of the function that built it, so a caller that
+    /// evaluates the model every step keeps one and passes it here.
+    pub fn state_into(&self, theta: &SVector<f64, N>, state: &mut ModelState<N>) {
+        let ModelState { kinematics, link_inertia, mass_matrix, gravity_forces } = state;
+        self.kinematics_into(theta, kinematics);
         let js = &kinematics.jacobian_space;
         let gravity = &self.gravity_base;
         // Composite of bodies j…n about the base origin: mass, first moment, rotational inertia.
@@ -195,7 +207,6 @@ impl<const N: usize> Arm<N> {
             // eq. 3.20: g_j = −S_jᵀ [h × g; m g]
             gravity_forces[j] = -(w.dot(&first_moment.cross(gravity)) + v.dot(&(gravity * mass)));
         }
-        state
     }
 
     /// `M(θ)` alone (eq. 3.33); use [`state`](Self::state) when more is needed at the same θ.

@@ -39,6 +39,19 @@ impl SingularValueBounds {
 }
 
 impl<const N: usize> Kinematics<N> {
+    /// All zeros: storage for [`Arm::kinematics_into`] to fill.
+    pub(super) fn zeros() -> Self {
+        Self {
+            theta: SVector::zeros(),
+            pose: Matrix4::zeros(),
+            pose_world: Matrix4::zeros(),
+            jacobian_space: SMatrix::zeros(),
+            jacobian_body: SMatrix::zeros(),
+            link_rotation: [Matrix3::zeros(); N],
+            link_com: [Vector3::zeros(); N],
+        }
+    }
+
     /// The joint angles these kinematics are for (rad).
     pub fn theta(&self) -> &SVector<f64, N> {
         &self.theta
@@ -89,18 +102,17 @@ impl<const N: usize> Kinematics<N> {
 
 impl<const N: usize> Arm<N> {
     /// Tip pose, Jacobians and link frames at θ, in one pass of N exponentials.
-    #[inline]
     pub fn kinematics(&self, theta: &SVector<f64, N>) -> Kinematics<N> {
-        // Built in place and filled: assembling it from parts copied them in.
-        let mut kin = Kinematics {
-            theta: *theta,
-            pose: Matrix4::identity(),
-            pose_world: Matrix4::identity(),
-            jacobian_space: SMatrix::zeros(),
-            jacobian_body: SMatrix::zeros(),
-            link_rotation: [Matrix3::zeros(); N],
-            link_com: [Vector3::zeros(); N],
-        };
+        let mut kin = Kinematics::zeros();
+        self.kinematics_into(theta, &mut kin);
+        kin
+    }
+
+    /// As [`kinematics`](Self::kinematics), written over every field of `kin`: a returned
+    /// `Kinematics` (1.7 kB) is copied out of the function that built it.
+    #[inline]
+    pub(super) fn kinematics_into(&self, theta: &SVector<f64, N>, kin: &mut Kinematics<N>) {
+        kin.theta = *theta;
         // (r, p): the running product P_{i} = e^{[S₁]θ₁}⋯e^{[S_i]θ_i} as rotation and translation.
         let mut r = Matrix3::identity();
         let mut p = Vector3::zeros();
@@ -139,7 +151,6 @@ impl<const N: usize> Arm<N> {
             kin.jacobian_body.fixed_view_mut::<3, 1>(0, i).copy_from(&(r_bs * w));
             kin.jacobian_body.fixed_view_mut::<3, 1>(3, i).copy_from(&(r_bs * (v + w.cross(&p_sb))));
         }
-        kin
     }
 
     /// `T_sb(θ)`, the tip pose in the base frame (MR `FKinSpace`). Use
