@@ -23,6 +23,8 @@ pub struct ArmEval {
     /// The arm alone: M_robot(θ) and g_robot(θ) (+ c), for the estimator (eq. 3.38).
     pub mass_matrix_robot: SMatrix<f64, 7, 7>,
     pub bias_robot: SVector<f64, 7>,
+    /// `R_sb J_v θ̇`, computed once: a step reads it six times.
+    fingertip_velocity: Vector3<f64>,
 }
 
 /// The payload the model carries at the contact.
@@ -49,6 +51,7 @@ impl ArmEval {
         let mass_matrix_robot = *state.mass_matrix();
         // eq. 3.40; without the payload's inertia M̂ is M_robot (no zero multiple of J_vᵀ J_v added).
         let mass_matrix = if payload.inertia { mass_matrix_robot + state.payload_mass_matrix() * payload.mass } else { mass_matrix_robot };
+        let fingertip_velocity = se3::rotation(kin.pose_world()) * (kin.jacobian_body().fixed_rows::<3>(3) * qd);
         Self {
             q: *kin.theta(),
             qd: *qd,
@@ -58,6 +61,7 @@ impl ArmEval {
             bias: bias_robot + payload.unit_weight * payload.mass,             // eq. 3.41
             mass_matrix_robot,
             bias_robot,
+            fingertip_velocity,
         }
     }
 
@@ -81,7 +85,7 @@ impl ArmEval {
 
     /// World-frame linear velocity of the fingertip centre: `R_sb J_v θ̇`.
     pub fn fingertip_velocity(&self) -> Vector3<f64> {
-        se3::rotation(&self.pose) * (self.jacobian_body.fixed_rows::<3>(3) * self.qd)
+        self.fingertip_velocity
     }
 
     /// The quantities of the joints `dofs` (a chain of `N` of the seven).

@@ -47,13 +47,15 @@ pub(super) struct JointAxis {
 }
 
 /// A body's inertia: mass, its CoM frame `M_i` at θ = 0 in {s}, and the rotational inertia about
-/// the CoM in {i}'s axes.
+/// the CoM in {i}'s axes (and its diagonal when it is diagonal, as the iiwa's URDF gives them:
+/// turning it into {s} then costs half the products).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Body {
     pub(super) mass: f64,
     pub(super) rotation_home: Matrix3<f64>,
     pub(super) com_home: Vector3<f64>,
     pub(super) inertia: Matrix3<f64>,
+    pub(super) inertia_diagonal: Option<Vector3<f64>>,
 }
 
 /// One arm with `N` moving joints: `Arm<7>` for [`ChainMode::Full7`], `Arm<6>` for
@@ -104,11 +106,16 @@ impl<const N: usize> Arm<N> {
             // v = −ω × q = q × ω; the point on the axis nearest the origin is q = ω × v.
             JointAxis { omega, point: omega.cross(&v) }
         });
-        let bodies = std::array::from_fn(|i| Body {
-            mass: joints[i].mass(),
-            rotation_home: rotation(&joints[i].com_frame),
-            com_home: translation(&joints[i].com_frame),
-            inertia: joints[i].rotational_inertia(),
+        let bodies = std::array::from_fn(|i| {
+            let inertia = joints[i].rotational_inertia();
+            let diagonal = inertia == Matrix3::from_diagonal(&inertia.diagonal());
+            Body {
+                mass: joints[i].mass(),
+                rotation_home: rotation(&joints[i].com_frame),
+                com_home: translation(&joints[i].com_frame),
+                inertia,
+                inertia_diagonal: diagonal.then(|| inertia.diagonal()),
+            }
         });
         let limit = |f: fn(&super::urdf::JointLimits) -> f64| SVector::<f64, N>::from_fn(|i, _| f(&joints[i].limits));
         let limits = Limits {

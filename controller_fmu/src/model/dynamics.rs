@@ -12,7 +12,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
-use super::arm::Arm;
+use super::arm::{Arm, Body};
 use super::error::SingularError;
 use super::kinematics::Kinematics;
 use super::linalg::Cholesky;
@@ -190,11 +190,20 @@ impl<const N: usize> Arm<N> {
         for j in (0..N).rev() {
             let m = self.bodies[j].mass;
             let c = kinematics.link_com[j];
-            link_inertia[j] = rotate_inertia(&kinematics.link_rotation[j], &self.bodies[j].inertia);
+            let rotated = rotate_inertia(&kinematics.link_rotation[j], &self.bodies[j]);
+            link_inertia[j] = rotated;
             mass += m;
             first_moment += c * m;
-            // Body j's inertia about the base origin (parallel axes): I_j + m (|c|² I − c cᵀ).
-            inertia += link_inertia[j] + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+            // Body j's inertia about the base origin (parallel axes), I_j + m (|c|² 1 − c cᵀ),
+            // added to the composite's; both symmetric, so by the upper triangle, mirrored.
+            let c2 = c.norm_squared();
+            for a in 0..3 {
+                for b in a..3 {
+                    let parallel = if a == b { c2 - c[a] * c[a] } else { -c[a] * c[b] };
+                    inertia[(a, b)] += rotated[(a, b)] + m * parallel;
+                    inertia[(b, a)] = inertia[(a, b)];
+                }
+            }
             let s = js.column(j).into_owned();
             let (w, v) = (angular(&s), linear(&s));
             // 𝓘ᶜ_j S_j = [I ω + h × v; m v − h × ω]  (CRBA form of eq. 3.33)
@@ -308,11 +317,15 @@ impl<const N: usize> Arm<N> {
     }
 }
 
-/// `R I Rᵀ`: a rotational inertia given in a body's axes, in those of the frame R maps them to;
-/// exactly symmetric (the upper triangle by dot products of `R I`'s rows with R's, mirrored).
+/// `R I Rᵀ`: a body's rotational inertia, given in its axes, in those of the frame R maps them
+/// to; exactly symmetric (the upper triangle by dot products of `R I`'s rows with R's, mirrored).
+/// For a diagonal I, `R I` is R with its columns scaled.
 #[inline]
-fn rotate_inertia(r: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Matrix3<f64> {
-    let ri = r * inertia;
+fn rotate_inertia(r: &Matrix3<f64>, body: &Body) -> Matrix3<f64> {
+    let ri = match &body.inertia_diagonal {
+        Some(d) => Matrix3::from_fn(|i, k| r[(i, k)] * d[k]),
+        None => r * body.inertia,
+    };
     let mut out = Matrix3::zeros();
     for i in 0..3 {
         for j in i..3 {
