@@ -208,7 +208,9 @@ impl<const N: usize> Arm<N> {
             let (w, v) = (angular(&s), linear(&s));
             // 𝓘ᶜ_j S_j = [I ω + h × v; m v − h × ω]  (CRBA form of eq. 3.33)
             let f = stack(&(inertia * w + first_moment.cross(&v)), &(v * mass - first_moment.cross(&w)));
-            for i in 0..=j {
+            // `0..j + 1`, not `0..=j`: an inclusive range's iterator carries a flag that the
+            // loop tests at every step.
+            for i in 0..j + 1 {
                 let mij = js.column(i).dot(&f);
                 mass_matrix[(i, j)] = mij;
                 mass_matrix[(j, i)] = mij;

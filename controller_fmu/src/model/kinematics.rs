@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, SVector, Vector3};
 
 use super::arm::Arm;
-use super::se3::transform;
+use super::se3::{rotation, transform, translation};
 
 /// Everything that depends on θ through the kinematics alone: tip pose, Jacobians, link frames.
 /// Computed by [`Arm::kinematics`]; allocation-free.
@@ -142,7 +142,9 @@ impl<const N: usize> Arm<N> {
         let r_sb = r * self.home_rotation;
         let p_sb = r * self.home_translation + p;
         kin.pose = transform(&r_sb, &p_sb);
-        kin.pose_world = self.base * kin.pose;
+        // T_world_base T_sb as rotation and translation, not a 4×4 product.
+        let r_base = rotation(&self.base);
+        kin.pose_world = transform(&(r_base * r_sb), &(r_base * p_sb + translation(&self.base)));
         // J_b = Ad_{T_sb⁻¹} J_s: ω_b = Rᵀ ω_s, v_b = Rᵀ (v_s + ω_s × p).
         let r_bs = r_sb.transpose();
         for i in 0..N {
