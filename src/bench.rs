@@ -540,27 +540,43 @@ pub const PROFILE_NOTES: &str = r#"## Where the controller's time goes (callgrin
 Instruction counts do not depend on the machine's load; wall times on a shared 2-core machine
 do. `valgrind --tool=callgrind --toggle-collect='*Controller*step*'
 target/release/examples/profile_controller_step` (the benchmark episode, then its carry
-replayed 20 times: 12 463 steps, locked A3, full dynamics, adaptive) gives ≈ 35 200
-instructions per control step for both arms, from ≈ 53 000 before σ_min went to 10 Hz, the
-bare M's Cholesky left `Arm::state` and the per-arm values stopped being copied through
-`[0, 1].map` (660 M → 439 M for the whole profile, −34 %; the outputs bit-identical but for
-the held σ_min):
+replayed 20 times; locked A3, full dynamics, adaptive): `callgrind_annotate --tree=caller`
+gives the instructions of the 10 637 `Controller::step` calls of the replay (1 057 before the
+carry, 9 580 in it), ≈ 25 400 per control step for both arms, from ≈ 32 500 before the
+arithmetic was reworked (−22 %; earlier, σ_min at 10 Hz, the bare M's Cholesky out of
+`Arm::state` and no copies through `[0, 1].map` had taken it from ≈ 53 000):
 
-| part of `Controller::step` | share of its instructions |
+| change (branch `controller-speed`) | instructions per step |
 | --- | --- |
-| robot model: `Arm::state` (FK, J_s, J_b, CRBA M, g) | 41 % (FK alone 21 %, of it `sin_cos` 5 %) |
-| Coriolis forces (RNEA) | 12 % |
-| hybrid force/position law (nalgebra Cholesky of M̂, M̂⁻¹J_bᵀ, Λ by a second Cholesky, P, log, adjoints) | 30 % |
-| copies (memcpy: returning `ModelState` and the law's results) | 8 % |
-| payload regressor, M̂ and ĝ (`ArmEval::new`), estimator | 9 % |
-| σ_min, at 1/24 of the steps | 1.6 % |
-| supervisor, reference, grip, squeeze, outputs | the rest |
+| start | 32 482 |
+| hybrid law on the hand-written Cholesky (`model::Cholesky`) instead of nalgebra's order (`FixedCholesky`), Λ⁻¹ = YᵀY by its lower triangle | 32 012 |
+| RNEA for c without the θ̈, gravity and tip-wrench terms; no zero multiple of the payload's inertia in M̂ | 31 421 |
+| `Arm::state` without `array::from_fn` for R I Rᵀ, Rodrigues' product column by column | 31 317 |
+| per-arm values in one `let` each, `tr_mul` instead of transposed copies, Ad_T V and T_a⁻¹T_b without 6×6 and 4×4 matrices | 30 479 |
+| the models written into storage the controller keeps (`Arm::state_into`): no 2.6 kB `ModelState` copied out | 28 451 |
+| diagonal body inertias as R D Rᵀ, the parallel-axis term by its upper triangle, the fingertip velocity computed once | 26 388 |
+| `0..j + 1` instead of `0..=j` in the CRBA, T_world_tip as rotation and translation | 25 428 |
 
-The 3 µs target needs ≈ 12 000 instructions a step: a third of this. What is left is arithmetic
-whose order fixes the bits of the outputs (the results are bit-identical by requirement):
-nalgebra's generic Cholesky and triangular solves in the hybrid law (a hand-written factor in
-`model/linalg.rs` is several times faster but sums in another order), the RNEA's zero terms
-(θ̈ = 0, no gravity, no tip wrench) and the 6×6 Λ inverse. MuJoCo's `mj_step` is ≈ 140 000
-instructions per substep (mj_step1 ≈ 83 000: kinematics, collision, constraint assembly;
-mj_step2 ≈ 57 000: the elliptic-cone Newton solve, implicit integration).
+| part of `Controller::step` (all its calls in the profile, 282 M) | share of its instructions |
+| --- | --- |
+| robot model: `Arm::state_into` (FK, J_s, J_b, CRBA M, g) | 49 % (FK alone 29 %, of it `sin_cos` 7 %) |
+| Coriolis forces (RNEA), payload regressor, M̂ and ĝ (`ArmEval::new`) | 4 % |
+| hybrid force/position law (Cholesky of M̂, Y = L⁻¹J_bᵀ, Λ⁻¹ = YᵀY and its Cholesky, P, log, adjoints) | 18 % |
+| the chain around it: the locked-A3 selection, A3's coupling torque, the scatter back | 5 % |
+| estimator | 5 % |
+| σ_min, at 1/24 of the steps | 2.5 % |
+| copies (memcpy) | 1.2 % |
+| supervisor, reference and arm targets, grip, squeeze and push capacity, outputs | the rest |
+
+The outputs are no longer nalgebra's bit for bit: the factorisations and products sum in
+another order, so torques differ in the last bits, and over a campaign the episodes' trajectories
+drift apart at that scale (the model's tests against the naive reference model in
+`model/reference.rs` hold to the same tolerances). The 3 µs target needs ≈ 12 000 instructions
+a step, half of this. What is left is mostly arithmetic itself: the FK's products are ≈ 2 000
+instructions an arm and the CRBA ≈ 2 200, for about as many floating-point operations (scalar;
+no SIMD on the baseline x86-64 target), the 14 `sin_cos` of a step ≈ 1 600, and the hybrid law
+≈ 2 200 an arm.
+MuJoCo's `mj_step` is ≈ 140 000 instructions per substep (mj_step1 ≈ 83 000: kinematics,
+collision, constraint assembly; mj_step2 ≈ 57 000: the elliptic-cone Newton solve, implicit
+integration).
 "#;

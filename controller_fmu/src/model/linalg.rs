@@ -2,8 +2,8 @@
 //! ~150 ns for a 7×7 factor and ~600 ns for a 6×6 inverse on the target machine; these plain
 //! row-major loops, with reciprocal pivots and the right-hand sides processed side by side, are
 //! several times faster and keep `Arm::state` + `task_space` and the controller's hybrid law
-//! within budget. They sum in another order than nalgebra, so results differ from its in the
-//! last bits.
+//! within budget. They sum in another order than nalgebra, so their results differ from
+//! nalgebra's in the last bits.
 
 use nalgebra::SMatrix;
 
