@@ -23,6 +23,8 @@ pub struct ArmEval {
     /// The arm alone: M_robot(θ) and g_robot(θ) (+ c), for the estimator (eq. 3.38).
     pub mass_matrix_robot: SMatrix<f64, 7, 7>,
     pub bias_robot: SVector<f64, 7>,
+    /// `R_sb J_v θ̇`, computed once: a step reads it six times.
+    fingertip_velocity: Vector3<f64>,
 }
 
 /// The payload the model carries at the contact.
@@ -47,17 +49,19 @@ impl ArmEval {
             bias_robot += c;
         }
         let mass_matrix_robot = *state.mass_matrix();
-        let payload_inertia = state.payload_mass_matrix();
-        let inertia_payload = if payload.inertia { payload.mass } else { 0.0 };
+        // eq. 3.40; without the payload's inertia M̂ is M_robot (no zero multiple of J_vᵀ J_v added).
+        let mass_matrix = if payload.inertia { mass_matrix_robot + state.payload_mass_matrix() * payload.mass } else { mass_matrix_robot };
+        let fingertip_velocity = se3::rotation(kin.pose_world()) * (kin.jacobian_body().fixed_rows::<3>(3) * qd);
         Self {
             q: *kin.theta(),
             qd: *qd,
             pose: *kin.pose_world(),
             jacobian_body: *kin.jacobian_body(),
-            mass_matrix: mass_matrix_robot + payload_inertia * inertia_payload, // eq. 3.40
+            mass_matrix,
             bias: bias_robot + payload.unit_weight * payload.mass,             // eq. 3.41
             mass_matrix_robot,
             bias_robot,
+            fingertip_velocity,
         }
     }
 
@@ -67,7 +71,7 @@ impl ArmEval {
     /// it a joint saturates and the wrist, whose torque is then short of the contact's, whips.
     pub fn push_capacity(&self, push: &Vector3<f64>, torque_bound: &[f64; 7]) -> f64 {
         let r = self.pose.fixed_view::<3, 3>(0, 0);
-        let per_newton = self.jacobian_body.transpose() * crate::model::se3::stack(&Vector3::zeros(), &(r.transpose() * push));
+        let per_newton = self.jacobian_body.tr_mul(&crate::model::se3::stack(&Vector3::zeros(), &r.tr_mul(push)));
         (0..7)
             .filter(|&j| per_newton[j].abs() > 1e-9)
             .map(|j| (torque_bound[j] - self.bias[j].abs()).max(0.0) / per_newton[j].abs())
@@ -81,7 +85,7 @@ impl ArmEval {
 
     /// World-frame linear velocity of the fingertip centre: `R_sb J_v θ̇`.
     pub fn fingertip_velocity(&self) -> Vector3<f64> {
-        se3::rotation(&self.pose) * (self.jacobian_body.fixed_rows::<3>(3) * self.qd)
+        self.fingertip_velocity
     }
 
     /// The quantities of the joints `dofs` (a chain of `N` of the seven).

@@ -22,7 +22,7 @@
 use nalgebra::{Matrix4, Matrix6, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use crate::model::{FixedCholesky, se3};
+use crate::model::{Cholesky, gram, se3};
 
 /// Gains of the hybrid controller. Vectors are in twist order `[ω; v]`: the first three act on
 /// orientation, the last three on position.
@@ -228,7 +228,7 @@ pub fn hybrid_torques<const N: usize>(
     gains: &HybridGains,
     state: &mut HybridState,
     arm: &ArmDynamics<N>,
-    mass_factor: &FixedCholesky<N>,
+    mass_factor: &Cholesky<N>,
     target: &HybridTarget,
     posture: Option<&SVector<f64, N>>,
     h: f64,
@@ -237,17 +237,16 @@ pub fn hybrid_torques<const N: usize>(
     let chol = mass_factor;
     // Λ⁻¹ = J_b M⁻¹ J_bᵀ = Yᵀ Y with Y = L⁻¹ J_bᵀ (M = L Lᵀ): half the substitutions of M⁻¹ J_bᵀ.
     let y: SMatrix<f64, N, 6> = chol.solve_lower(&jb.transpose());
-    let lambda_inv: Matrix6<f64> = y.transpose() * y;
+    let lambda_inv: Matrix6<f64> = gram(&y);
     // Λ is only ever applied to vectors: solves with the factor of Λ⁻¹, never its inverse.
-    let lambda = FixedCholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
+    let lambda = Cholesky::new(&lambda_inv).ok_or(HybridError::Singular)?;
 
     // Pose error X_e = log(T_sb⁻¹ T_sd) and twist error V_e = Ad(T_bd) V_d − V_b.
-    let t_bd = se3::trans_inv(&arm.pose) * target.pose;
+    let t_bd = se3::relative_transform(&arm.pose, &target.pose);
     let pose_error = se3::log_se3(&t_bd);
     let twist = jb * arm.joint_velocity;
-    let ad_bd = se3::adjoint(&t_bd);
-    let twist_error = ad_bd * target.twist - twist;
-    let twist_rate = ad_bd * target.twist_rate;
+    let twist_error = se3::adjoint_mul(&t_bd, &target.twist) - twist;
+    let twist_rate = se3::adjoint_mul(&t_bd, &target.twist_rate);
 
     let rotation = se3::rotation(&arm.pose);
     let a = target.push_direction.map(|d| constraint_body(&rotation, &d));
@@ -285,14 +284,13 @@ pub fn hybrid_torques<const N: usize>(
         }
     };
 
-    let jt = jb.transpose();
-    let feedforward = jt * wrench_ff + arm.bias;
-    let feedback = jt * (wrench_fb + se3::stack(&target.moment, &Vector3::zeros()));
+    let feedforward = jb.tr_mul(&wrench_ff) + arm.bias;
+    let feedback = jb.tr_mul(&(wrench_fb + se3::stack(&target.moment, &Vector3::zeros())));
     let mut total = feedforward + feedback;
     if let Some(tau0) = posture {
         // Dynamically consistent null-space projection: (I − J_bᵀ J̄ᵀ) τ0, J̄ = M⁻¹ J_bᵀ Λ.
         let m_inv_jt = chol.solve_lower_transpose(&y);
-        total += tau0 - jt * lambda.solve(&(m_inv_jt.transpose() * tau0));
+        total += tau0 - jb.tr_mul(&lambda.solve(&m_inv_jt.tr_mul(tau0)));
     }
     Ok(HybridTorques { total, feedforward, feedback, pose_error })
 }

@@ -12,7 +12,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
-use super::arm::Arm;
+use super::arm::{Arm, Body};
 use super::error::SingularError;
 use super::kinematics::Kinematics;
 use super::linalg::Cholesky;
@@ -107,6 +107,16 @@ impl<const N: usize> TaskSpace<N> {
 }
 
 impl<const N: usize> ModelState<N> {
+    /// All zeros: storage for [`Arm::state_into`] to fill.
+    pub fn zeros() -> Self {
+        Self {
+            kinematics: Kinematics::zeros(),
+            link_inertia: [Matrix3::zeros(); N],
+            mass_matrix: SMatrix::zeros(),
+            gravity_forces: SVector::zeros(),
+        }
+    }
+
     /// The kinematics at this θ: tip pose, J_s, J_b.
     pub fn kinematics(&self) -> &Kinematics<N> {
         &self.kinematics
@@ -160,15 +170,19 @@ impl<const N: usize> Arm<N> {
     /// Never panics: M is positive definite for finite θ (construction requires every body to
     /// have positive mass and inertia); a non-finite θ gives NaN throughout.
     pub fn state(&self, theta: &SVector<f64, N>) -> ModelState<N> {
-        let kinematics = self.kinematics(theta);
-        let link_inertia = std::array::from_fn(|i| {
-            let r = kinematics.link_rotation[i];
-            r * self.bodies[i].inertia * r.transpose()
-        });
+        let mut state = ModelState::zeros();
+        self.state_into(theta, &mut state);
+        state
+    }
+
+    /// As [`state`](Self::state), written over every field of `state`: a returned
+    /// `ModelState` (2.6 kB) is copied out of the function that built it, so a caller that
+    /// evaluates the model every step keeps one and passes it here.
+    pub fn state_into(&self, theta: &SVector<f64, N>, state: &mut ModelState<N>) {
+        let ModelState { kinematics, link_inertia, mass_matrix, gravity_forces } = state;
+        self.kinematics_into(theta, kinematics);
         let js = &kinematics.jacobian_space;
         let gravity = &self.gravity_base;
-        let mut mass_matrix = SMatrix::<f64, N, N>::zeros();
-        let mut gravity_forces = SVector::<f64, N>::zeros();
         // Composite of bodies j…n about the base origin: mass, first moment, rotational inertia.
         let mut mass = 0.0;
         let mut first_moment = Vector3::zeros();
@@ -176,26 +190,33 @@ impl<const N: usize> Arm<N> {
         for j in (0..N).rev() {
             let m = self.bodies[j].mass;
             let c = kinematics.link_com[j];
+            let rotated = rotate_inertia(&kinematics.link_rotation[j], &self.bodies[j]);
+            link_inertia[j] = rotated;
             mass += m;
             first_moment += c * m;
-            inertia += link_inertia[j] + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+            // Body j's inertia about the base origin (parallel axes), I_j + m (|c|² 1 − c cᵀ),
+            // added to the composite's; both symmetric, so by the upper triangle, mirrored.
+            let c2 = c.norm_squared();
+            for a in 0..3 {
+                for b in a..3 {
+                    let parallel = if a == b { c2 - c[a] * c[a] } else { -c[a] * c[b] };
+                    inertia[(a, b)] += rotated[(a, b)] + m * parallel;
+                    inertia[(b, a)] = inertia[(a, b)];
+                }
+            }
             let s = js.column(j).into_owned();
             let (w, v) = (angular(&s), linear(&s));
             // 𝓘ᶜ_j S_j = [I ω + h × v; m v − h × ω]  (CRBA form of eq. 3.33)
             let f = stack(&(inertia * w + first_moment.cross(&v)), &(v * mass - first_moment.cross(&w)));
-            for i in 0..=j {
+            // `0..j + 1`, not `0..=j`: an inclusive range's iterator carries a flag that the
+            // loop tests at every step.
+            for i in 0..j + 1 {
                 let mij = js.column(i).dot(&f);
                 mass_matrix[(i, j)] = mij;
                 mass_matrix[(j, i)] = mij;
             }
             // eq. 3.20: g_j = −S_jᵀ [h × g; m g]
             gravity_forces[j] = -(w.dot(&first_moment.cross(gravity)) + v.dot(&(gravity * mass)));
-        }
-        ModelState {
-            kinematics,
-            link_inertia,
-            mass_matrix,
-            gravity_forces,
         }
     }
 
@@ -230,36 +251,58 @@ impl<const N: usize> Arm<N> {
         gravity_base: &Vector3<f64>,
         f_tip: &Vector6<f64>,
     ) -> SVector<f64, N> {
+        let mut tau = self.newton_euler(state, theta_dot, Some(theta_ddot), Some(gravity_base));
+        tau += state.kinematics.jacobian_body.transpose() * f_tip;
+        tau
+    }
+
+    /// The recursive Newton–Euler passes in {s}, the terms of a `None` θ̈ or gravity left out
+    /// (not multiplied by zero): the outward pass of twists `V_i = V_{i−1} + S_i θ̇_i` and
+    /// accelerations `V̇_i = V̇_{i−1} + S_i θ̈_i + ad_{V_i} S_i θ̇_i` from `V̇₀ = [0; −g]`, each
+    /// body's wrench `𝓘_i V̇_i − ad_{V_i}ᵀ 𝓘_i V_i`, and the inward pass
+    /// `τ_i = S_iᵀ Σ_{k ≥ i} wrench_k`.
+    #[inline]
+    fn newton_euler(
+        &self,
+        state: &ModelState<N>,
+        theta_dot: &SVector<f64, N>,
+        theta_ddot: Option<&SVector<f64, N>>,
+        gravity_base: Option<&Vector3<f64>>,
+    ) -> SVector<f64, N> {
         let js = &state.kinematics.jacobian_space;
         let mut twist = Vector6::zeros();
-        let mut accel = stack(&Vector3::zeros(), &(-gravity_base));
+        let mut accel = gravity_base.map_or_else(Vector6::zeros, |g| stack(&Vector3::zeros(), &(-g)));
         let mut wrench = [Vector6::zeros(); N];
         for i in 0..N {
             let s = js.column(i).into_owned();
             twist += s * theta_dot[i];
             // Ṡ_i = ad_{V_i} S_i
-            accel += s * theta_ddot[i] + ad_mul(&twist, &s) * theta_dot[i];
+            accel += ad_mul(&twist, &s) * theta_dot[i];
+            if let Some(qdd) = theta_ddot {
+                accel += s * qdd[i];
+            }
             let h = self.momentum(state, i, &twist);
             wrench[i] = self.momentum(state, i, &accel) - ad_transpose_mul(&twist, &h);
         }
         let mut transmitted = Vector6::zeros();
-        let mut tau = state.kinematics.jacobian_body.transpose() * f_tip;
+        let mut tau = SVector::<f64, N>::zeros();
         for i in (0..N).rev() {
             transmitted += wrench[i];
-            tau[i] += js.column(i).dot(&transmitted);
+            tau[i] = js.column(i).dot(&transmitted);
         }
         tau
     }
 
     /// `c(θ, θ̇)`, the Coriolis and centrifugal torques (dropped by the thesis, eq. 3.19; add them
-    /// at the caller to keep them): inverse dynamics at θ̈ = 0 without gravity.
+    /// at the caller to keep them): inverse dynamics at θ̈ = 0 without gravity, whose terms are
+    /// left out rather than computed as zeros.
     pub fn coriolis_forces(&self, state: &ModelState<N>, theta_dot: &SVector<f64, N>) -> SVector<f64, N> {
-        self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &Vector3::zeros(), &Vector6::zeros())
+        self.newton_euler(state, theta_dot, None, None)
     }
 
     /// `c(θ, θ̇) + g(θ)`: MuJoCo's `qfrc_bias`.
     pub fn bias_forces(&self, state: &ModelState<N>, theta_dot: &SVector<f64, N>) -> SVector<f64, N> {
-        self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &self.gravity_base, &Vector6::zeros())
+        self.newton_euler(state, theta_dot, None, Some(&self.gravity_base))
     }
 
     /// Forward dynamics (eq. 3.32 with Coriolis):
@@ -271,9 +314,29 @@ impl<const N: usize> Arm<N> {
         tau: &SVector<f64, N>,
         f_tip: &Vector6<f64>,
     ) -> SVector<f64, N> {
-        let bias = self.inverse_dynamics(state, theta_dot, &SVector::zeros(), &self.gravity_base, f_tip);
+        let bias = self.bias_forces(state, theta_dot) + state.kinematics.jacobian_body.transpose() * f_tip;
         state.solve_mass(&(tau - bias))
     }
+}
+
+/// `R I Rᵀ`: a body's rotational inertia, given in its axes, in those of the frame R maps them
+/// to; exactly symmetric (the upper triangle by dot products of `R I`'s rows with R's, mirrored).
+/// For a diagonal I, `R I` is R with its columns scaled.
+#[inline]
+fn rotate_inertia(r: &Matrix3<f64>, body: &Body) -> Matrix3<f64> {
+    let ri = match &body.inertia_diagonal {
+        Some(d) => Matrix3::from_fn(|i, k| r[(i, k)] * d[k]),
+        None => r * body.inertia,
+    };
+    let mut out = Matrix3::zeros();
+    for i in 0..3 {
+        for j in i..3 {
+            let v = ri[(i, 0)] * r[(j, 0)] + ri[(i, 1)] * r[(j, 1)] + ri[(i, 2)] * r[(j, 2)];
+            out[(i, j)] = v;
+            out[(j, i)] = v;
+        }
+    }
+    out
 }
 
 #[cfg(test)]

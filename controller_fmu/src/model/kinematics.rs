@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, SVector, Vector3};
 
 use super::arm::Arm;
-use super::se3::transform;
+use super::se3::{rotation, transform, translation};
 
 /// Everything that depends on θ through the kinematics alone: tip pose, Jacobians, link frames.
 /// Computed by [`Arm::kinematics`]; allocation-free.
@@ -39,6 +39,19 @@ impl SingularValueBounds {
 }
 
 impl<const N: usize> Kinematics<N> {
+    /// All zeros: storage for [`Arm::kinematics_into`] to fill.
+    pub(super) fn zeros() -> Self {
+        Self {
+            theta: SVector::zeros(),
+            pose: Matrix4::zeros(),
+            pose_world: Matrix4::zeros(),
+            jacobian_space: SMatrix::zeros(),
+            jacobian_body: SMatrix::zeros(),
+            link_rotation: [Matrix3::zeros(); N],
+            link_com: [Vector3::zeros(); N],
+        }
+    }
+
     /// The joint angles these kinematics are for (rad).
     pub fn theta(&self) -> &SVector<f64, N> {
         &self.theta
@@ -90,49 +103,55 @@ impl<const N: usize> Kinematics<N> {
 impl<const N: usize> Arm<N> {
     /// Tip pose, Jacobians and link frames at θ, in one pass of N exponentials.
     pub fn kinematics(&self, theta: &SVector<f64, N>) -> Kinematics<N> {
+        let mut kin = Kinematics::zeros();
+        self.kinematics_into(theta, &mut kin);
+        kin
+    }
+
+    /// As [`kinematics`](Self::kinematics), written over every field of `kin`: a returned
+    /// `Kinematics` (1.7 kB) is copied out of the function that built it.
+    #[inline]
+    pub(super) fn kinematics_into(&self, theta: &SVector<f64, N>, kin: &mut Kinematics<N>) {
+        kin.theta = *theta;
         // (r, p): the running product P_{i} = e^{[S₁]θ₁}⋯e^{[S_i]θ_i} as rotation and translation.
         let mut r = Matrix3::identity();
         let mut p = Vector3::zeros();
-        let mut w_s = SMatrix::<f64, 3, N>::zeros();
-        let mut v_s = SMatrix::<f64, 3, N>::zeros();
-        let mut link_rotation = [Matrix3::zeros(); N];
-        let mut link_com = [Vector3::zeros(); N];
         for i in 0..N {
             let axis = &self.axes[i];
-            // S_i(θ) = Ad_{P_{i−1}} S_i: direction R ω̂, through the moved point R q + p.
+            // S_i(θ) = Ad_{P_{i−1}} S_i: direction w = R ω̂, through the moved point R q + p.
             let w = r * axis.omega;
             let q = r * axis.point + p;
-            w_s.set_column(i, &w);
-            v_s.set_column(i, &q.cross(&w));
-            // P_i = P_{i−1} e^{[S_i]θ_i}, e^{[S_i]θ} = (R_e, (I − R_e) q) (Rodrigues).
+            kin.jacobian_space.fixed_view_mut::<3, 1>(0, i).copy_from(&w);
+            kin.jacobian_space.fixed_view_mut::<3, 1>(3, i).copy_from(&q.cross(&w));
+            // P_i = P_{i−1} e^{[S_i]θ_i}, e^{[S_i]θ} = (R_e, (I − R_e) q) with Rodrigues'
+            // R_e = I + sin θ [ω̂] + (1 − cos θ) [ω̂]². As R [ω̂] = [w] R and [ω̂]² = ω̂ω̂ᵀ − I,
+            // R R_e = cos θ R + sin θ [w] R + (1 − cos θ) w ω̂ᵀ, column by column.
             let (s, c) = theta[i].sin_cos();
-            r *= Matrix3::identity() + axis.skew * s + axis.skew2 * (1.0 - c);
+            let mut turned = Matrix3::zeros();
+            for k in 0..3 {
+                let rk = r.column(k).into_owned();
+                turned.set_column(k, &(rk * c + w.cross(&rk) * s + w * ((1.0 - c) * axis.omega[k])));
+            }
+            r = turned;
             p = q - r * axis.point;
             // Link frame T_si = P_i M_i.
             let body = &self.bodies[i];
-            link_rotation[i] = r * body.rotation_home;
-            link_com[i] = r * body.com_home + p;
+            kin.link_rotation[i] = r * body.rotation_home;
+            kin.link_com[i] = r * body.com_home + p;
         }
         let r_sb = r * self.home_rotation;
         let p_sb = r * self.home_translation + p;
-        let pose = transform(&r_sb, &p_sb);
+        kin.pose = transform(&r_sb, &p_sb);
+        // T_world_base T_sb as rotation and translation, not a 4×4 product.
+        let r_base = rotation(&self.base);
+        kin.pose_world = transform(&(r_base * r_sb), &(r_base * p_sb + translation(&self.base)));
         // J_b = Ad_{T_sb⁻¹} J_s: ω_b = Rᵀ ω_s, v_b = Rᵀ (v_s + ω_s × p).
         let r_bs = r_sb.transpose();
-        let mut jacobian_space = SMatrix::<f64, 6, N>::zeros();
-        let mut jacobian_body = SMatrix::<f64, 6, N>::zeros();
-        jacobian_space.fixed_rows_mut::<3>(0).copy_from(&w_s);
-        jacobian_space.fixed_rows_mut::<3>(3).copy_from(&v_s);
-        jacobian_body.fixed_rows_mut::<3>(0).copy_from(&(r_bs * w_s));
-        let p_cross = super::se3::skew(&p_sb);
-        jacobian_body.fixed_rows_mut::<3>(3).copy_from(&(r_bs * (v_s - p_cross * w_s)));
-        Kinematics {
-            theta: *theta,
-            pose,
-            pose_world: self.base * pose,
-            jacobian_space,
-            jacobian_body,
-            link_rotation,
-            link_com,
+        for i in 0..N {
+            let s = kin.jacobian_space.column(i);
+            let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+            kin.jacobian_body.fixed_view_mut::<3, 1>(0, i).copy_from(&(r_bs * w));
+            kin.jacobian_body.fixed_view_mut::<3, 1>(3, i).copy_from(&(r_bs * (v + w.cross(&p_sb))));
         }
     }
 
