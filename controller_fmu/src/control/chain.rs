@@ -91,7 +91,7 @@ pub fn task_space_torques(
 
 /// A3's inertia with the locked chain's joints free to move, S = M₃₃ − M₃₆ M₆⁻¹ M₆₃ (the Schur
 /// complement of the chain's M₆ in M), from `chain`, the chain's Cholesky factor.
-pub fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &FixedCholesky<6>) -> f64 {
+pub fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &Cholesky<6>) -> f64 {
     let coupling = SVector::<f64, 6>::from_fn(|i, _| m[(LOCKED_A3_DOFS[i], A3)]);
     m[(A3, A3)] - coupling.dot(&chain.solve(&coupling))
 }
@@ -99,7 +99,7 @@ pub fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &FixedCholesky<6>) -
 /// The inertia that scales the A3 hold's PD: M₃₃, at most `ratio` times
 /// [`a3_free_chain_inertia`] (`ratio` 0: M₃₃). The PD's torque accelerates A3 by M₃₃/S times
 /// what it asks, so bounding the scale bounds the loop's gain near the A1–A3 alignment.
-fn a3_hold_inertia(m: &SMatrix<f64, 7, 7>, chain: &FixedCholesky<6>, ratio: f64) -> f64 {
+fn a3_hold_inertia(m: &SMatrix<f64, 7, 7>, chain: &Cholesky<6>, ratio: f64) -> f64 {
     if ratio > 0.0 { m[(A3, A3)].min(ratio * a3_free_chain_inertia(m, chain)) } else { m[(A3, A3)] }
 }
 
@@ -154,7 +154,7 @@ mod tests {
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
         let at = |q2: f64| {
             let m = *arm.state(&SVector::from([0.1, q2, 0.0, -1.9, -0.15, 0.93, 0.8])).mass_matrix();
-            let chain = FixedCholesky::new(&SMatrix::<f64, 6, 6>::from_fn(|i, j| m[(LOCKED_A3_DOFS[i], LOCKED_A3_DOFS[j])])).unwrap();
+            let chain = Cholesky::new(&SMatrix::<f64, 6, 6>::from_fn(|i, j| m[(LOCKED_A3_DOFS[i], LOCKED_A3_DOFS[j])])).unwrap();
             let s = a3_free_chain_inertia(&m, &chain);
             assert!((s * m.try_inverse().unwrap()[(A3, A3)] - 1.0).abs() < 1e-9, "S {s}");
             (m[(A3, A3)], s, a3_hold_inertia(&m, &chain, 8.0))
