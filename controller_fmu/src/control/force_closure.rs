@@ -97,7 +97,10 @@ impl Default for ForceClosureParams {
             max_internal_force: 600.0,
             slip_onset: 0.006,
             slip_speed: 0.03,
-            turn_onset: 0.03,
+            // Most A7 stops follow the squeeze's rise by 0.1–0.3 s: the sooner it rises, the slower
+            // the turn it catches. Warehouse, 2000 episodes at seed 1: 0.03 rad 1105 failures,
+            // 0.015 1054, 0.01 1035 (thesis unchanged).
+            turn_onset: 0.01,
             turn_speed: 0.3,
             slip_time: 0.02,
             release_x_loop: true,
@@ -371,7 +374,7 @@ mod tests {
     fn a_parcel_turning_away_from_its_lift_off_orientation_counts_as_slipping() {
         let p = ForceClosureParams::default();
         assert!(is_turning(&p, 0.05, 0.5) && is_turning(&p, -0.05, -0.5));
-        assert!(!is_turning(&p, 0.02, 0.5), "within the onset");
+        assert!(!is_turning(&p, 0.008, 0.5), "within the onset");
         assert!(!is_turning(&p, 0.05, 0.2), "too slow");
         assert!(!is_turning(&p, 0.05, -0.5), "turning back toward level");
         assert!(!is_turning(&ForceClosureParams { turn_onset: std::f64::consts::PI, ..p }, 3.0, 5.0), "off");
