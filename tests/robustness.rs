@@ -250,12 +250,13 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 /// The estimate's prior. From 0 kg at lift-off the arms carry none of a heavy parcel's weight
 /// in their model until the filter catches up; the parcel lags its lift (12 mm in 0.16 s for
 /// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (here A1 at 1.009×
-/// and A4 at 1.003×). From `estimator.prior_mass_kg` = 4 kg the first 400 episodes lose these
-/// two and no other.
+/// and A4 at 1.003× in episodes 290 and 345). With the A3 hold's bound and the turn counted from
+/// 0.01 rad (one or both), 290 succeeds from 0 kg too and no episode of the first 400 needs the prior;
+/// 345 still does, with the governor off.
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(290, 6.457), (345, 7.362)] {
+    for (index, mass) in [(345, 7.362)] {
         // The carry's speed governor saves 345 too: pinned as it came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.estimator.prior_mass_kg = 0.0;
@@ -303,12 +304,12 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 
 /// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
-/// turning parcel and a levelled tool take off that path, and A4 (64, 248) or A5 (165) of a
-/// `warehouse` carry ran past its limit by up to 5 %. The carry's clock now slows above 97 %
+/// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
+/// its limit by up to 5 % (44, 206, 248). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(64, 8.481), (165, 4.608), (248, 8.533)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(44, 3.933), (206, 3.858), (248, 8.533)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
@@ -359,12 +360,12 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
-/// the slow set-down) the pair drifted together along x as the squeeze faded (episode 930:
-/// 12.2 mm short in x). The loop now runs on through the release, faded with the squeeze
+/// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
+/// 395: 11.2 and 10.9 mm short in x). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(930, 5.707), (1415, 4.057)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(356, 2.237), (395, 2.810)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
