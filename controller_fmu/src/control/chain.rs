@@ -91,7 +91,7 @@ pub fn task_space_torques(
 
 /// A3's inertia with the locked chain's joints free to move, S = M₃₃ − M₃₆ M₆⁻¹ M₆₃ (the Schur
 /// complement of the chain's M₆ in M), from `chain`, the chain's Cholesky factor.
-pub fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &Cholesky<6>) -> f64 {
+fn a3_free_chain_inertia(m: &SMatrix<f64, 7, 7>, chain: &Cholesky<6>) -> f64 {
     let coupling = SVector::<f64, 6>::from_fn(|i, _| m[(LOCKED_A3_DOFS[i], A3)]);
     m[(A3, A3)] - coupling.dot(&chain.solve(&coupling))
 }

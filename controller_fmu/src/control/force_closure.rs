@@ -253,7 +253,8 @@ pub fn squeeze_mass(choice: SqueezeMass, fixed: f64, margin: f64, carrying: bool
 /// The squeeze and push of one step. The squeeze carries the weight (eq. 3.4), the moment
 /// (its torsional analogue) and what slip asked for, the last two until release; it ramps up
 /// over the first half of the squeeze phase and down over the release; the x loop (eq. 3.6)
-/// runs during the carry and, with `release_x_loop`, the release; the split keeps either arm from pulling (eqs. 3.7–3.8).
+/// runs during the carry and, with `release_x_loop`, the release; the split keeps either arm
+/// from pulling (eqs. 3.7–3.8).
 pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     let internal = match d.phase {
         Phase::Carry | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
