@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 14] = [
+pub const FIXES: [Fix; 15] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -569,6 +569,20 @@ pub const FIXES: [Fix; 14] = [
         ablation: "schedule.aim_set_down = false",
         ablate: |p| p.schedule.aim_set_down = false,
         test: "a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "set-down-sag",
+        class: "Heavy parcels meeting the floor before the set-down",
+        mode: "velocity_limit",
+        cause: "A heavy parcel hangs below its reference (the fingertips' lag and slip at lift-off: 14–17 mm as the carry ends in the replays); \
+                the carry's path comes down onto the place on a diagonal, so the parcel's bottom met the floor while the carry still moved it down \
+                and sideways, and the impact spun a tool through torsional friction (A7 past its datasheet speed)",
+        fix: "The carry ends higher by the measured sag as it does by a turned parcel's corner drop (`schedule.set_down_sag`); the release's slow \
+              set-down then lowers it onto the floor",
+        ablation: "schedule.set_down_sag = false",
+        ablate: |p| p.schedule.set_down_sag = false,
+        test: "a_sagging_parcel_reaches_the_floor_only_in_the_set_down",
     },
     Fix {
         envelope: "warehouse",

@@ -342,6 +342,16 @@ fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
     warehouse_saved(&[(97, 3.962), (420, 2.352)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
+/// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
+/// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
+/// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm). The carry now
+/// ends higher by the measured sag (`schedule.set_down_sag`).
+#[test]
+fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
+    warehouse_saved(&[(40, 8.984), (53, 9.815)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+}
+
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
 /// M₃₃, but the chain's free joints turn its torque into an A3 acceleration M₃₃/S times the PD's
 /// (S the Schur complement of the chain's M₆ in M). Where the carry passes A2 ≈ 0.15 with A1

@@ -304,6 +304,7 @@ pub static PORTS: &[Port] = &[
     boolean!(param "schedule.retime_retreat", SCALAR, "Time the retreat again from where the release left the tools, lengthened if the planned one would break a bound", |d, _| d.params.schedule.retime_retreat),
     real!(param "schedule.set_down_speed", SCALAR, Some("m/s"), "Peak speed of the release's lowering onto the floor (the release lengthened where it must; the carry then ends with a turned parcel's corner above the floor); 0: off", |d, _| d.params.schedule.set_down_speed),
     boolean!(param "schedule.aim_set_down", SCALAR, "Lower a turned parcel short of the place along y by how far its centre moves as it levels on its low edge", |d, _| d.params.schedule.aim_set_down),
+    boolean!(param "schedule.set_down_sag", SCALAR, "End the carry higher by how far the parcel hangs below its reference, so that it reaches the floor only in the set-down", |d, _| d.params.schedule.set_down_sag),
     real!(param "failure.max_slip", SCALAR, Some("m"), "Largest allowed slip of the parcel relative to the fingertips", |d, _| d.params.failure.max_slip),
     real!(param "failure.drop_distance", SCALAR, Some("m"), "The parcel counts as dropped this far below its reference", |d, _| d.params.failure.drop_distance),
     real!(param "failure.place_tolerance", SCALAR, Some("m"), "At the end the parcel must be this close to the place position", |d, _| d.params.failure.place_tolerance),

@@ -267,7 +267,8 @@ impl Controller {
         let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips) } else { 0.0 };
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size };
         if holding && p.schedule.set_down_speed > 0.0 {
-            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, h);
+            let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
+            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, h);
         }
         let spin_moment = if holding {
             s.grip.update(&held, inputs, slip, f_eq34, h)

@@ -43,8 +43,9 @@ pub struct GripState {
     /// hangs and its low edge meets the floor before the place. Tilting the line back levels it.
     pub grasp_tilt: f64,
     /// How far above its place the carry ends (m): a parcel that turned between the fingertips
-    /// reaches below its level half-height, and its low corner would meet the floor while the
-    /// carry still moves it down and sideways; see [`GripState::raise_for_set_down`].
+    /// reaches below its level half-height, a heavy one hangs below its reference, and its low
+    /// corner would meet the floor while the carry still moves it down and sideways; see
+    /// [`GripState::raise_for_set_down`].
     pub set_down_raise: f64,
     /// How far the parcel's centre moves along world y as it levels on its low corner at the
     /// set-down (m), see [`levelling_shift`]; the carry ends that much short of the place.
@@ -114,10 +115,11 @@ impl GripState {
 
 impl GripState {
     /// Follow the raise of the carry's end that keeps the low corner of the believed box `size`,
-    /// turned by `quat` (`[w, x, y, z]`), [`SET_DOWN_CLEARANCE`] above the floor, and the shift
-    /// of its centre as it levels on that corner.
-    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], h: f64) {
-        let drop = corner_drop(quat, size);
+    /// turned by `quat` (`[w, x, y, z]`) and hanging `sag` (m) below its reference,
+    /// [`SET_DOWN_CLEARANCE`] above the floor, and the shift of its centre as it levels on that
+    /// corner.
+    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, h: f64) {
+        let drop = corner_drop(quat, size) + sag.max(0.0);
         let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
@@ -203,7 +205,7 @@ mod tests {
             assert!(shift * theta > 0.0 && shift.abs() > 0.14 * theta.abs(), "about ½ s_z θ: {shift}");
             let mut grip = GripState::default();
             for _ in 0..240 {
-                grip.raise_for_set_down(&quat, &size, 1.0 / 240.0);
+                grip.raise_for_set_down(&quat, &size, 0.0, 1.0 / 240.0);
             }
             let [x, y, z] = grip.set_down_offset(true);
             assert!(x == 0.0 && (y + expected).abs() < 1e-6 && z > 0.0, "{:?}", [x, y, z]);
@@ -228,13 +230,23 @@ mod tests {
         assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
         let mut grip = GripState::default();
         for _ in 0..240 {
-            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 1.0 / 240.0);
+            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         // Within the sensor's tolerance of level the carry ends at the place.
         let tiny = 0.004f64;
         for _ in 0..240 {
-            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 1.0 / 240.0);
+            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
+        }
+        assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
+        // A level parcel hanging 8 mm below its reference: the carry ends that much higher, and
+        // one hanging above its reference is not lowered for it.
+        for _ in 0..240 {
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, 1.0 / 240.0);
+        }
+        assert!((grip.set_down_raise - (0.008 + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
+        for _ in 0..240 {
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
     }

@@ -39,6 +39,9 @@ pub struct Schedule {
     /// Lower a turned parcel short of the place along y by how far its centre moves as it
     /// levels on its low edge, so that it comes to rest at the place.
     pub aim_set_down: bool,
+    /// End the carry higher by how far the parcel hangs below its reference (a heavy parcel
+    /// lags the lift by up to 2 cm), so that it too reaches the floor only in the set-down.
+    pub set_down_sag: bool,
 }
 
 impl Default for Schedule {
@@ -59,6 +62,7 @@ impl Default for Schedule {
             retime_retreat: true,
             set_down_speed: 0.1,
             aim_set_down: true,
+            set_down_sag: true,
         }
     }
 }
