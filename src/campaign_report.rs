@@ -421,7 +421,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 15] = [
+pub const FIXES: [Fix; 16] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -583,6 +583,20 @@ pub const FIXES: [Fix; 15] = [
         ablation: "schedule.set_down_sag = false",
         ablate: |p| p.schedule.set_down_sag = false,
         test: "a_sagging_parcel_reaches_the_floor_only_in_the_set_down",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "torsion-from-hold",
+        class: "Squeeze latched at a turn-rate spike",
+        mode: "velocity_limit",
+        cause: "The torsional squeeze was sized for the spin loop's whole demand, its damping term included; a camera sample moving the measured \
+                turn reads as a spike in the turn rate, the squeeze jumped by 15–40 % in one step, the slip floor kept it, and the jump in push \
+                spun a tool (A7)",
+        fix: "The squeeze is sized for the loop's holding terms (proportional and integral) only; the damping still acts in the moment \
+              (`force_closure.torsion_from_hold`)",
+        ablation: "force_closure.torsion_from_hold = false",
+        ablate: |p| p.force_closure.torsion_from_hold = false,
+        test: "a_turn_rate_spike_does_not_latch_the_squeeze",
     },
     Fix {
         envelope: "warehouse",

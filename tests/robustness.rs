@@ -352,6 +352,16 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
     warehouse_saved(&[(40, 8.984), (53, 9.815)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
+/// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
+/// included: a camera sample that moves the measured turn reads as a spike in the turn rate,
+/// the squeeze jumped by 15–40 % in one step (episode 48: 165 -> 194 N and 230 -> 284 N), the
+/// slip floor kept it, and the jump in push spun a tool. It is now sized for the holding terms
+/// alone (`force_closure.torsion_from_hold`).
+#[test]
+fn a_turn_rate_spike_does_not_latch_the_squeeze() {
+    warehouse_saved(&[(48, 6.070), (59, 11.120)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A7"]));
+}
+
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
 /// M₃₃, but the chain's free joints turn its torque into an A3 acceleration M₃₃/S times the PD's
 /// (S the Schur complement of the chain's M₆ in M). Where the carry passes A2 ≈ 0.15 with A1

@@ -80,6 +80,9 @@ pub struct ForceClosureParams {
     /// Run the x loop (eq. 3.6) on through the release toward the place, faded with the
     /// squeeze.
     pub release_x_loop: bool,
+    /// Size the torsional squeeze for the spin loop's holding terms (proportional and integral)
+    /// only, not for its damping's transients.
+    pub torsion_from_hold: bool,
 }
 
 impl Default for ForceClosureParams {
@@ -104,6 +107,7 @@ impl Default for ForceClosureParams {
             turn_speed: 0.3,
             slip_time: 0.02,
             release_x_loop: true,
+            torsion_from_hold: true,
         }
     }
 }

@@ -22,8 +22,9 @@ pub struct GripState {
     pub last_spin: f64,
     /// ∫ turn dt (rad·s).
     pub integral: f64,
-    /// The moment the spin loop asks of the two contacts (N·m), before the bound of what they
-    /// hold at their present normal forces; it sets the torsional squeeze.
+    /// The moment the spin loop asks of the two contacts to hold the parcel (N·m): its
+    /// proportional and integral terms (all three without `torsion_from_hold`), before the bound
+    /// of what they hold at their present normal forces; it sets the torsional squeeze.
     pub moment_demand: f64,
     /// The moment both fingertips were asked to exert, within that bound (N·m, about +x).
     pub moment: f64,
@@ -98,17 +99,20 @@ impl GripState {
         let moment = demand.clamp(-capacity, capacity);
         // Anti-windup: integrate only while the contacts can carry the demand.
         let integral = if demand.abs() <= capacity { integral } else { self.integral };
+        // The squeeze is sized for what holds the parcel: the damping term's transients (a camera
+        // sample's jump in the turn rate) would be latched by the slip floor below.
+        let holding = if fc.torsion_from_hold { spin_holding_moment(fc, held.mass, held.size, spin, 0.0, integral) } else { demand };
         // A parcel sliding or turning between the fingertips needs more squeeze than it has.
         let slip_rate = (slip - self.last_slip) / h;
         // Turning as slip holds the parcel's orientation too: part of the spin loop.
         let slipping = is_sliding(fc, slip, slip_rate) || (fc.spin_bandwidth > 0.0 && is_turning(fc, spin, rate));
-        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, demand)), slipping, h);
+        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, holding)), slipping, h);
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         let wrist_turn = self.wrist_turn - level_rate * spin * h;
         let pitch = twist_angle(&self.reference, &inputs.parcel_quat, 2);
         let grasp_tilt = self.grasp_tilt - fc.pitch_level_rate * pitch * h;
-        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
+        *self = Self { last_spin: spin, integral, moment_demand: holding, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
         moment
     }
 }
@@ -285,6 +289,30 @@ mod tests {
         assert_eq!(grip.wrist_turn, 0.0, "the wrists do not answer a pitch");
     }
 
+    /// A camera sample that moves the measured turn by 2 mrad in one step reads as 0.48 rad/s:
+    /// the spin loop damps it, but the squeeze is sized for the holding terms alone (it would be
+    /// sized for the spike, and the slip floor would keep it, with `torsion_from_hold` off).
+    #[test]
+    fn a_jump_in_the_turn_rate_does_not_size_the_squeeze() {
+        let size = [0.3; 3];
+        let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
+        let level = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
+        let h = 1.0 / 240.0;
+        let demand_after_jump = |fc: &ForceClosureParams| {
+            let held = HeldParcel { params: fc, mass: 8.0, size: &size };
+            let mut grip = GripState::at_lift_off(&level, &tips);
+            let moment = grip.update(&held, &Inputs { parcel_quat: about_x(0.002), ..level }, 0.0, 150.0, h);
+            (moment, grip.moment_demand)
+        };
+        let fc = ForceClosureParams::default();
+        let (moment, sizing) = demand_after_jump(&fc);
+        let holding = spin_holding_moment(&fc, 8.0, &size, 0.002, 0.0, 0.002 * h);
+        assert!((sizing - holding).abs() < 1e-12, "{sizing} vs {holding}");
+        assert!(moment < 3.0 * sizing, "the applied moment damps the jump: {moment} vs {sizing}");
+        let (_, whole) = demand_after_jump(&ForceClosureParams { torsion_from_hold: false, ..fc });
+        assert!((whole - moment).abs() < 1e-12 && whole.abs() > 3.0 * sizing.abs(), "{whole} vs {moment}, {sizing}");
+    }
+
     /// A parcel turned by 0.1 rad and sliding down 1 cm between two fingertips pushing 100 N
     /// each: the spin loop asks a restoring (negative) moment, capped at μ_t·200 N = 4 N·m, and
     /// keeps its integral while capped; the slip loop raises the squeeze floor above eq. 3.4's.
@@ -304,8 +332,9 @@ mod tests {
         assert!((slip - 0.01).abs() < 1e-12);
         let moment = grip.update(&held, &inputs, slip, 150.0, h);
         assert_eq!(moment, -fc.mu_torsion * 200.0);
-        assert!(grip.moment_demand < moment, "the demand beyond the cap is kept: {}", grip.moment_demand);
         assert_eq!(grip.integral, 0.0, "no wind-up while capped");
+        let holding = spin_holding_moment(&fc, 8.0, &size, spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), 0.0, 0.0);
+        assert!(holding < 0.0 && grip.moment_demand == holding, "the squeeze is sized for the holding terms: {} vs {holding}", grip.moment_demand);
         assert!(grip.slip_force > 150.0, "sliding at 2.4 m/s raises the squeeze: {}", grip.slip_force);
         assert_eq!((grip.last_spin, grip.last_slip), (spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), slip));
         // The wrists' target turns against the turn, at `wrist_level_rate`: ψ = −k θ h.
