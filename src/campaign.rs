@@ -500,8 +500,6 @@ pub struct CampaignSummary {
     pub controller: String,
     pub plant: String,
     pub envelope: Json,
-    /// Envelope fields the episode runner does not apply yet.
-    pub not_applied: Vec<String>,
 }
 
 /// Wilson score interval for `k` successes of `n` at 95 % (z = 1.96).
@@ -554,7 +552,6 @@ pub fn summarize(rows: &[Row], c: &Campaign, episodes_run: u64, wall_time_s: f64
         },
         plant: c.runner.plant.name().into(),
         envelope: c.envelope.resolved(),
-        not_applied: c.envelope.not_applied(),
     }
 }
 

@@ -281,6 +281,36 @@ fn successes_measured(rows: &[Row]) -> String {
     )
 }
 
+/// Parcels turned on the floor more than the cell's yaw bound, and how many of them ended
+/// `turned`, with the drawn yaw and the final yaw error (deg, medians); empty if nothing is
+/// turned that far. The controller believes every parcel axis-aligned and pushes along x:
+/// the pushes' couple on the turned faces squares the parcel against the fingertips' hold
+/// across the push, and the criterion judges its yaw from the pick's.
+fn floor_yaw(rows: &[Row]) -> String {
+    let bound = crate::criterion::CellBounds::DEFAULT.yaw_deg;
+    let turned: Vec<&Row> = rows.iter().filter(|r| r.draw.yaw_rad.to_degrees().abs() > bound).collect();
+    if turned.is_empty() {
+        return String::new();
+    }
+    let failed: Vec<&&Row> = turned.iter().filter(|r| r.outcome.failure.as_deref() == Some("turned")).collect();
+    let median = |mut xs: Vec<f64>| {
+        xs.sort_by(f64::total_cmp);
+        if xs.is_empty() { f64::NAN } else { quantile(&xs, 0.5) }
+    };
+    let drawn = median(failed.iter().map(|r| r.draw.yaw_rad.to_degrees().abs()).collect());
+    let left = median(failed.iter().map(|r| r.outcome.yaw_error_deg.abs()).collect());
+    format!(
+        "**Turned on the floor.** {} episodes start turned by more than the cell's {bound}° about the vertical; {} of them ended `turned`, \
+         their yaw changed by {}° at the median against {}° drawn. The controller believes the parcel axis-aligned and pushes along x: \
+         the pushes' couple on the turned faces squares the parcel against the fingertips' hold across the push, and the criterion \
+         judges the yaw from the pick's. Not fixed yet: the grasp would have to push along the faces' normals.\n\n",
+        turned.len(),
+        failed.len(),
+        dash(left, 1),
+        dash(drawn, 1),
+    )
+}
+
 /// The report's Markdown body for one campaign (headed at level `h`), with its figures at
 /// `figures` (relative paths as written into the Markdown).
 pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64, h: &str, figures: [&str; 2]) -> String {
@@ -313,13 +343,7 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
         pct(s.velocity_limit_exceeded as f64 / s.count.max(1) as f64),
     );
     md += &successes_measured(rows);
-    if !s.not_applied.is_empty() {
-        let _ = writeln!(md, "**Not yet applied by the episode runner** (drawn and recorded, but the episodes ran without them):\n");
-        for n in &s.not_applied {
-            let _ = writeln!(md, "- {n}");
-        }
-        md.push('\n');
-    }
+    md += &floor_yaw(rows);
     let _ = writeln!(md, "The envelope, resolved (a number is fixed, `uniform` drawn, `world` the world's value):\n\n| key | value |\n|---|---|");
     if let Some(o) = s.envelope.as_object() {
         for (k, v) in o {
@@ -716,6 +740,24 @@ mod tests {
         let md = fixes_section(|_| &with, &[(fix, without)], 1, "native", Path::new("out/campaign"));
         assert!(md.contains(&format!("| `thesis` | {} | `unreachable` | 1 | 2 | 1 | 2 | `max_tool_yaw = 0.0` |", fix.class)), "{md}");
         assert!(md.contains("1 of the 3 episodes fail without the fix and succeed with it") && md.contains("--replay 0 "), "{md}");
+    }
+
+    /// Two of three parcels turned past 5° on the floor, one of them ended `turned`.
+    #[test]
+    fn the_floor_yaw_paragraph_counts_parcels_turned_past_the_bound() {
+        let envelope = Envelope::load("warehouse").unwrap();
+        let row = |index: u64, yaw_deg: f64, failure: Option<&str>, yaw_error_deg: f64| {
+            let mut outcome = Outcome::refused(failure.unwrap_or(""), Criterion::Cell, 0.0);
+            (outcome.success, outcome.failure, outcome.yaw_error_deg) = (failure.is_none(), failure.map(String::from), yaw_error_deg);
+            let mut draw = envelope.draw(1, index);
+            draw.yaw_rad = yaw_deg.to_radians();
+            Row { index, draw, outcome }
+        };
+        let rows = [row(0, 8.0, Some("turned"), -7.5), row(1, -9.0, None, 0.5), row(2, 2.0, Some("turned"), 6.0)];
+        let md = floor_yaw(&rows);
+        assert!(md.contains("2 episodes start turned by more than the cell's 5°") && md.contains("1 of them ended `turned`"), "{md}");
+        assert!(md.contains("changed by 7.5° at the median against 8.0° drawn"), "{md}");
+        assert_eq!(floor_yaw(&rows[2..]), "");
     }
 
     #[test]

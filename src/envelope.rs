@@ -59,11 +59,6 @@ impl Dist {
             Dist::World => json!("world"),
         }
     }
-
-    /// Whether it always gives `v`.
-    fn is_fixed_at(self, v: f64) -> bool {
-        self == Dist::Fixed(v)
-    }
 }
 
 /// Which axes of the parcel have their centre of mass displaced.
@@ -312,16 +307,6 @@ impl Envelope {
         j
     }
 
-    /// The envelope's fields that the episode runner does not apply yet, each with what
-    /// happens instead (so that the failure rates are read for what they are).
-    pub fn not_applied(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        if !self.yaw_deg.is_fixed_at(0.0) {
-            v.push("yaw_deg: plant_api::SceneSpec has no parcel yaw; every parcel starts axis-aligned (the drawn yaw is recorded only)".into());
-        }
-        v
-    }
-
     /// Episode `index`'s parameters: a function of (`seed`, `index`) alone, drawn from the
     /// ChaCha8 stream `index` of the generator seeded with `seed`, one number per field in a
     /// fixed order whether the field is drawn or fixed.
@@ -388,6 +373,7 @@ impl Envelope {
         s.parcel_size = d.size_m;
         s.parcel_com_offset = d.com_m;
         s.parcel_start_xy = d.start_xy_m;
+        s.parcel_yaw = d.yaw_rad;
         s.mu = d.world_mu;
         s.torsional_friction = d.world_mu_t_m;
         sc.controller.trajectory.duration = d.duration_s;
@@ -493,7 +479,6 @@ mod tests {
         assert_eq!(d.belief_mu, d.world_mu);
         assert_eq!(d.mass_kg, 3.0);
         assert_eq!(e.name, "x");
-        assert!(e.not_applied().is_empty(), "{:?}", e.not_applied());
         // The draw's limit mode and sensors reach the scenario; the beliefs are kept.
         let sc = e.scenario(&d);
         assert_eq!(sc.limits, LimitMode::Enforce);
@@ -504,6 +489,7 @@ mod tests {
         assert_eq!(sw.sensors, SensorSpec::named(SensorNoise::Nominal, dw.noise_seed));
         assert_eq!(sw.controller.force_closure.mu, 0.8);
         assert_eq!(sw.scene.mu, dw.world_mu);
-        assert!(w.not_applied().iter().any(|n| n.starts_with("yaw")));
+        assert_eq!(sw.scene.parcel_yaw, dw.yaw_rad);
+        assert!(dw.yaw_rad != 0.0 && dw.yaw_rad.abs() <= 10f64.to_radians());
     }
 }

@@ -488,6 +488,17 @@ fn reset_restores_the_start_and_rebuilds_only_on_change() {
     p.reset(&heavier).unwrap();
     assert_eq!(p.model().body_mass()[p.indices().parcel_body], 7.5);
     assert!(p.scene_xml().contains("mass=\"7.5\""));
+    // A parcel turned on the floor starts turned, and stays so at rest.
+    let turned = SceneSpec { parcel_yaw: 0.15, ..heavier.clone() };
+    p.reset(&turned).unwrap();
+    let [w, x, y, z] = p.sense().parcel_quat;
+    assert!((w - 0.075f64.cos()).abs() < 1e-12 && (z - 0.075f64.sin()).abs() < 1e-12 && x == 0.0 && y == 0.0, "{:?}", [w, x, y, z]);
+    for _ in 0..48 {
+        p.step(1.0 / 240.0).unwrap();
+    }
+    let yaw = 2.0 * p.sense().parcel_quat[3].atan2(p.sense().parcel_quat[0]);
+    assert!((yaw - 0.15).abs() < 1e-3, "resting yaw {yaw}");
+    p.reset(&heavier).unwrap();
     // A bad scene is refused and the plant keeps its scene.
     let bad = SceneSpec { parcel_mass: -1.0, ..spec };
     let err = p.reset(&bad).unwrap_err();

@@ -38,8 +38,11 @@ pub struct SceneSpec {
     /// of this size and mass.
     pub parcel_com_offset: [f64; 3],
     /// Start position of the box centre `[x, y]` in the world, m; the parcel starts resting on
-    /// the floor (centre at z = `parcel_size[2] / 2`), axis-aligned. Default `[0, -0.4]`.
+    /// the floor (centre at z = `parcel_size[2] / 2`). Default `[0, -0.4]`.
     pub parcel_start_xy: [f64; 2],
+    /// Start turn of the parcel about the vertical, rad, at most π/4 either way (past it other
+    /// faces face the arms). Default 0: axis-aligned.
+    pub parcel_yaw: f64,
     /// Sliding friction coefficient between a fingertip and the parcel, dimensionless.
     /// Default 0.8.
     pub mu: f64,
@@ -86,6 +89,7 @@ impl Default for SceneSpec {
             parcel_mass: 5.0,
             parcel_com_offset: [0.0; 3],
             parcel_start_xy: [0.0, -0.4],
+            parcel_yaw: 0.0,
             mu: 0.8,
             torsional_friction: 0.02,
             rolling_friction: 0.0,
@@ -212,6 +216,10 @@ impl SceneSpec {
         }
         for (i, &p) in self.parcel_start_xy.iter().enumerate() {
             finite(&format!("parcel_start_xy[{i}]"), p)?;
+        }
+        finite("parcel_yaw", self.parcel_yaw)?;
+        if self.parcel_yaw.abs() > std::f64::consts::FRAC_PI_4 {
+            return Err(SceneError::new("parcel_yaw", format!("must lie within ±π/4 rad, got {}", self.parcel_yaw)));
         }
         positive("mu", self.mu)?;
         non_negative("torsional_friction", self.torsional_friction)?;
@@ -451,6 +459,8 @@ mod tests {
             ("parcel_com_offset[2]", |s| s.parcel_com_offset[2] = f64::NAN),
             ("parcel_start_xy[0]", |s| s.parcel_start_xy[0] = f64::NAN),
             ("parcel_start_xy[1]", |s| s.parcel_start_xy[1] = f64::NEG_INFINITY),
+            ("parcel_yaw", |s| s.parcel_yaw = 0.8),
+            ("parcel_yaw", |s| s.parcel_yaw = f64::NAN),
             ("mu", |s| s.mu = 0.0),
             ("mu", |s| s.mu = -0.5),
             ("mu", |s| s.mu = f64::NAN),

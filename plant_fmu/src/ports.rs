@@ -83,6 +83,7 @@ pub static PORTS: &[Port<PlantData>] = &[
     real!(Parameter Fixed "parcel_mass", SCALAR, Some("kg"), "Parcel mass", |d, _k| d.scene.parcel_mass),
     real!(Parameter Fixed "parcel_com_offset", XYZ, Some("m"), "Centre of mass relative to the box centre, parcel frame (inside the box)", |d, k| d.scene.parcel_com_offset[k]),
     real!(Parameter Fixed "parcel_start_xy", XY, Some("m"), "Start position of the box centre on the floor, world frame", |d, k| d.scene.parcel_start_xy[k]),
+    real!(Parameter Fixed "parcel_yaw", SCALAR, Some("rad"), "Start turn of the parcel about the vertical (within ±π/4)", |d, _k| d.scene.parcel_yaw),
     real!(Parameter Fixed "mu", SCALAR, None, "Sliding friction coefficient between a fingertip and the parcel (> 0)", |d, _k| d.scene.mu),
     real!(Parameter Fixed "torsional_friction", SCALAR, Some("m"), "Torsional friction between a fingertip and the parcel: the spin torque limit per newton of normal force", |d, _k| d.scene.torsional_friction),
     real!(Parameter Fixed "rolling_friction", SCALAR, Some("m"), "Rolling friction between a fingertip and the parcel", |d, _k| d.scene.rolling_friction),

@@ -300,6 +300,7 @@ pub fn build(spec: &SceneSpec) -> Result<World, BuildError> {
     w.parcel = w.bodies.insert(
         RigidBodyBuilder::dynamic()
             .translation(Vector::new(px, py, 0.5 * sz))
+            .rotation(Vector::new(0.0, 0.0, spec.parcel_yaw))
             .additional_mass_properties(MassProperties::new(vec3(spec.parcel_com_offset), m, inertia))
             .can_sleep(false),
     );

@@ -145,3 +145,15 @@ fn bad_input_is_an_error_not_a_panic() {
     p.apply(&Actuation::default());
     p.step(1.0 / 240.0).unwrap();
 }
+
+/// A parcel turned on the floor starts with the same pose in both plants.
+#[test]
+fn a_turned_parcel_starts_turned_in_both_plants() {
+    let spec = SceneSpec { parcel_yaw: -0.12, ..SceneSpec::default() };
+    let (mj, ra) = (MujocoPlant::new(&spec).unwrap().sense(), RapierPlant::new(&spec).unwrap().sense());
+    let expected = [(-0.06f64).cos(), 0.0, 0.0, (-0.06f64).sin()];
+    for quat in [mj.parcel_quat, ra.parcel_quat] {
+        assert!(quat.iter().zip(&expected).all(|(a, b)| (a - b).abs() < 1e-9), "{quat:?} vs {expected:?}");
+    }
+    assert!(mj.parcel_position.iter().zip(&ra.parcel_position).all(|(a, b)| (a - b).abs() < 1e-9));
+}
