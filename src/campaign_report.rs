@@ -283,9 +283,7 @@ fn successes_measured(rows: &[Row]) -> String {
 
 /// Parcels turned on the floor more than the cell's yaw bound, and how many of them ended
 /// `turned`, with the drawn yaw and the final yaw error (deg, medians); empty if nothing is
-/// turned that far. The controller believes every parcel axis-aligned and pushes along x:
-/// the pushes' couple on the turned faces squares the parcel against the fingertips' hold
-/// across the push, and the criterion judges its yaw from the pick's.
+/// turned that far.
 fn floor_yaw(rows: &[Row]) -> String {
     let bound = crate::criterion::CellBounds::DEFAULT.yaw_deg;
     let turned: Vec<&Row> = rows.iter().filter(|r| r.draw.yaw_rad.to_degrees().abs() > bound).collect();
@@ -301,9 +299,8 @@ fn floor_yaw(rows: &[Row]) -> String {
     let left = median(failed.iter().map(|r| r.outcome.yaw_error_deg.abs()).collect());
     format!(
         "**Turned on the floor.** {} episodes start turned by more than the cell's {bound}° about the vertical; {} of them ended `turned`, \
-         their yaw changed by {}° at the median against {}° drawn. The controller believes the parcel axis-aligned and pushes along x: \
-         the pushes' couple on the turned faces squares the parcel against the fingertips' hold across the push, and the criterion \
-         judges the yaw from the pick's. Not fixed yet: the grasp would have to push along the faces' normals.\n\n",
+         their yaw changed by {}° at the median against {}° drawn (the grasp pushes along the turned faces' normal: section \
+         \"Parcels turned on the floor\" below).\n\n",
         turned.len(),
         failed.len(),
         dash(left, 1),
@@ -445,7 +442,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 16] = [
+pub const FIXES: [Fix; 17] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -621,6 +618,20 @@ pub const FIXES: [Fix; 16] = [
         ablation: "force_closure.torsion_from_hold = false",
         ablate: |p| p.force_closure.torsion_from_hold = false,
         test: "a_turn_rate_spike_does_not_latch_the_squeeze",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "grasp-along-yaw",
+        class: "Parcels turned on the floor",
+        mode: "turned",
+        cause: "The fingertips pushed along world x on faces turned by the parcel's yaw: the two normal forces, parallel but not on one line, make a \
+                couple of about 2·a·N·sin ψ, the fingertips' hold across the push gave way under it (23 mm apart in y at the carry's end for a \
+                10° parcel), the squeeze squared the parcel, and the criterion judges its yaw from the pick's",
+        fix: "The grasp axis is turned by the yaw perception sees (`parcel_yaw`): the fingertips push along the turned faces' normal, and the x \
+              loop, the spin and pitch loops, the slip and the set-down work about that axis (`grasp_along_yaw`)",
+        ablation: "grasp_along_yaw = false",
+        ablate: |p| p.grasp_along_yaw = false,
+        test: "a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal",
     },
     Fix {
         envelope: "warehouse",

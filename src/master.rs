@@ -84,10 +84,11 @@ impl Default for Scenario {
 impl Scenario {
     /// Derive what the controller shares with the cell, each from its one source: the pick at
     /// the scene's `parcel_start_xy` and the place at `place_xy`, both with the parcel resting on
-    /// the floor (centre at half the believed height); the fingertip radius, the base spacing
-    /// and gravity from the scene (geometry of the cell, not perception); and the believed parcel
-    /// size from perception ([`Scenario::parcel_size_belief`], else the truth). The beliefs
-    /// (μ, μ_t, squeeze mass, …) are left as they are.
+    /// the floor (centre at half the believed height), and its yaw there (perception sees it as
+    /// it sees the position); the fingertip radius, the base spacing and gravity from the scene
+    /// (geometry of the cell, not perception); and the believed parcel size from perception
+    /// ([`Scenario::parcel_size_belief`], else the truth). The beliefs (μ, μ_t, squeeze mass, …)
+    /// are left as they are.
     pub fn consistent(mut self) -> Self {
         let s = &self.scene;
         let size = self.believed_parcel_size();
@@ -95,6 +96,7 @@ impl Scenario {
         c.fingertip_radius = s.fingertip_radius;
         c.base_half_spacing = s.base_half_spacing;
         c.gravity = s.gravity;
+        c.parcel_yaw = s.parcel_yaw;
         self.controller = c;
         self
     }

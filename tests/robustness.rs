@@ -362,6 +362,15 @@ fn a_turn_rate_spike_does_not_latch_the_squeeze() {
     warehouse_saved(&[(48, 6.070), (59, 11.120)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
+/// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
+/// normal forces' couple (2·a·N·sin ψ) made the fingertips give way across the push and squared
+/// the parcel (episode 178: 10° drawn, 9.9° lost by the place). The grasp axis is now turned by
+/// the yaw perception sees (`grasp_along_yaw`).
+#[test]
+fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
+    warehouse_saved(&[(51, 3.198), (178, 1.994)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
+}
+
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
 /// M₃₃, but the chain's free joints turn its torque into an A3 acceleration M₃₃/S times the PD's
 /// (S the Schur complement of the chain's M₆ in M). Where the carry passes A2 ≈ 0.15 with A1

@@ -241,6 +241,8 @@ pub static PORTS: &[Port] = &[
     real!(param "gravity", XYZ, Some("m/s2"), "Gravity, world frame", |d, k| d.params.gravity[k]),
     real!(param "base_half_spacing", SCALAR, Some("m"), "Arm 1's base at (-d, 0, 0), arm 2's at (+d, 0, 0) turned by pi about z", |d, _| d.params.base_half_spacing),
     real!(param "parcel_size", XYZ, Some("m"), "Parcel size", |d, k| d.params.parcel_size[k]),
+    real!(param "parcel_yaw", SCALAR, Some("rad"), "The parcel's turn about the vertical on the floor (within ±π/4), as perception sees it", |d, _| d.params.parcel_yaw),
+    boolean!(param "grasp_along_yaw", SCALAR, "Push along the turned x faces' normal (the grasp axis turned from world x by parcel_yaw); false: along world x", |d, _| d.params.grasp_along_yaw),
     real!(param "fingertip_radius", SCALAR, Some("m"), "Fingertip sphere radius", |d, _| d.params.fingertip_radius),
     real!(param "tool_pitch", SCALAR, Some("rad"), "Downward pitch of the tool axis from the horizontal", |d, _| d.params.tool_pitch),
     real!(param "min_carry_sigma", SCALAR, None, "The fixed timing's tool aim: the first that keeps the durations with the carry's smallest Jacobian singular value at least this, else the best conditioned (0: the first)", |d, _| d.params.min_carry_sigma),

@@ -16,7 +16,7 @@ use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, task_space_torques};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
-use super::force_closure::{SqueezeDemand, reference_x, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
+use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
 use super::grip::{GripState, HeldParcel};
 use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
@@ -203,7 +203,7 @@ impl Controller {
                 s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world(), inputs.parcel_position[2]);
             }
             if next == Phase::Carry {
-                s.grip = GripState::at_lift_off(inputs, &tips);
+                s.grip = GripState::at_lift_off(inputs, &tips, &plan.grasp_axis());
                 s.estimator.mass_arm = [0.5 * p.estimator.prior_mass_kg; 2];
             }
             if next == Phase::Release && p.schedule.set_down_speed > 0.0 {
@@ -237,7 +237,8 @@ impl Controller {
         let held_share = if matches!(phase, Phase::Carry | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
-        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.grip.set_down_offset(p.schedule.aim_set_down));
+        let axis = plan.grasp_axis();
+        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.grip.set_down_offset(p.schedule.aim_set_down, &axis));
         let m_hat = s.estimator.mass_estimate();
         let adaptive = p.estimator.adaptive;
         let mass = squeeze_mass(p.squeeze_mass, p.squeeze_mass_kg, p.squeeze_margin, carrying, m_hat);
@@ -258,17 +259,17 @@ impl Controller {
         let eval1 = eval(1);
         let evals = [&eval0, &eval1];
         // The squeezed parcel moves with the fingertips along x.
-        let parcel_vx = 0.5 * evals.iter().map(|e| e.fingertip_velocity().x).sum::<f64>();
+        let parcel_v_along = 0.5 * evals.iter().map(|e| e.fingertip_velocity().dot(&axis)).sum::<f64>();
 
         // Grip: the spin and slip loops while the parcel is held.
-        let f_eq34 = required_internal_force(&p.force_closure, mass, reference.acceleration);
+        let f_eq34 = required_internal_force(&p.force_closure, mass, plan.in_grasp_frame(&reference.acceleration));
         let holding = carrying && s.supervisor.failure.is_none();
         let last_spin_moment = s.grip.moment;
-        let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips) } else { 0.0 };
-        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size };
+        let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
+        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
-            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, h);
+            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, &axis, h);
         }
         let spin_moment = if holding {
             s.grip.update(&held, inputs, slip, f_eq34, h)
@@ -279,7 +280,7 @@ impl Controller {
         };
 
         // Squeeze and push (eqs. 3.3–3.8).
-        let (x_desired, v_desired, a_desired) = reference_x(&reference);
+        let (x_desired, v_desired, a_desired) = reference_along(&reference, &axis);
         let squeeze = squeeze_and_push(
             &p.force_closure,
             &SqueezeDemand {
@@ -292,8 +293,8 @@ impl Controller {
                 x_mass: if adaptive { m_hat.max(1.0) } else { p.squeeze_mass_kg },
                 x_desired,
                 v_desired,
-                x: inputs.parcel_position[0],
-                v: parcel_vx,
+                x: Vector3::from(inputs.parcel_position).dot(&axis),
+                v: parcel_v_along,
                 a_desired,
                 push_capacity: [0, 1].map(|arm| evals[arm].push_capacity(&plan.push[arm], &plan.bounds.torque)),
             },

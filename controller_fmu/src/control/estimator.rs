@@ -201,7 +201,7 @@ impl EstimatorState {
             let f_tip = a * inputs.normal_force[arm];
             // The tip's wrench on the parcel besides the weight it carries: the push, and the
             // moment about the grasp axis that the last step asked for.
-            let moment = rotation.transpose() * Vector3::x() * (0.5 * spin_moment);
+            let moment = rotation.transpose() * ctx.push[0] * (0.5 * spin_moment);
             let f_tip = f_tip + se3::stack(&moment, &Vector3::zeros());
             let residual = last.tau - e.bias_robot - e.jacobian_body.tr_mul(&f_tip) - e.mass_matrix_robot * qdd;
             // φ = J_vᵀ Rᵀ (a_tip − g): the payload's inertia and weight (eq. 3.38), with the tip's

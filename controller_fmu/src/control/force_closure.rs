@@ -9,6 +9,7 @@
 //! eq. 3.4 and its torsional and slip extensions, the x loop (eqs. 3.5–3.6), the ramps at
 //! squeeze and release, and the split over the arms (eqs. 3.7–3.8).
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::supervisor::Phase;
@@ -292,9 +293,10 @@ pub fn squeeze_ramp(phase: Phase, since: f64, duration: f64) -> f64 {
     }
 }
 
-/// The parcel reference's x and its rates, for [`SqueezeDemand`].
-pub fn reference_x(r: &ParcelReference) -> (f64, f64, f64) {
-    (r.position[0], r.velocity[0], r.acceleration[0])
+/// The parcel reference's position along the grasp `axis` and its rates, for [`SqueezeDemand`].
+pub fn reference_along(r: &ParcelReference, axis: &Vector3<f64>) -> (f64, f64, f64) {
+    let along = |v: &[f64; 3]| Vector3::from(*v).dot(axis);
+    (along(&r.position), along(&r.velocity), along(&r.acceleration))
 }
 
 /// 0 → 1 over x ∈ [0, 1] with zero slope and curvature at both ends (the quintic).

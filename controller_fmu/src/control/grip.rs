@@ -69,18 +69,21 @@ pub struct HeldParcel<'a> {
     /// about the grasp axis for the spin loop.
     pub mass: f64,
     pub size: &'a [f64; 3],
+    /// The grasp axis (world, horizontal unit vector from arm 1 toward arm 2).
+    pub axis: Vector3<f64>,
 }
 
 impl GripState {
     /// The grip at lift-off: the parcel's orientation and its place between the fingertips
-    /// `tips` (world) are the references from now on.
-    pub fn at_lift_off(inputs: &Inputs, tips: &[Vector3<f64>; 2]) -> Self {
-        Self { reference: inputs.parcel_quat, lift_offset: parcel_minus_tips(&inputs.parcel_position, tips), ..Self::default() }
+    /// `tips` (world) across the grasp `axis` are the references from now on.
+    pub fn at_lift_off(inputs: &Inputs, tips: &[Vector3<f64>; 2], axis: &Vector3<f64>) -> Self {
+        Self { reference: inputs.parcel_quat, lift_offset: parcel_minus_tips(&inputs.parcel_position, tips, axis), ..Self::default() }
     }
 
-    /// Slip of the parcel relative to the fingertips `tips` since lift-off, in the y–z plane (m).
-    pub fn slip(&self, parcel_position: &[f64; 3], tips: &[Vector3<f64>; 2]) -> f64 {
-        let now = parcel_minus_tips(parcel_position, tips);
+    /// Slip of the parcel relative to the fingertips `tips` since lift-off, in the plane across
+    /// the grasp `axis` (m).
+    pub fn slip(&self, parcel_position: &[f64; 3], tips: &[Vector3<f64>; 2], axis: &Vector3<f64>) -> f64 {
+        let now = parcel_minus_tips(parcel_position, tips, axis);
         (now[0] - self.lift_offset[0]).hypot(now[1] - self.lift_offset[1])
     }
 
@@ -90,7 +93,7 @@ impl GripState {
     /// `f_eq34` is this step's squeeze from eq. 3.4.
     pub fn update(&mut self, held: &HeldParcel, inputs: &Inputs, slip: f64, f_eq34: f64, h: f64) -> f64 {
         let fc = held.params;
-        let spin = spin_about_x(&self.reference, &inputs.parcel_quat);
+        let spin = spin_about(&self.reference, &inputs.parcel_quat, &held.axis);
         let rate = (spin - self.last_spin) / h;
         let integral = self.integral + spin * h;
         let demand = spin_holding_moment(fc, held.mass, held.size, spin, rate, integral);
@@ -110,7 +113,7 @@ impl GripState {
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         let wrist_turn = self.wrist_turn - level_rate * spin * h;
-        let pitch = twist_angle(&self.reference, &inputs.parcel_quat, 2);
+        let pitch = twist_angle(&self.reference, &inputs.parcel_quat, &across(&held.axis));
         let grasp_tilt = self.grasp_tilt - fc.pitch_level_rate * pitch * h;
         *self = Self { last_spin: spin, integral, moment_demand: holding, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
         moment
@@ -122,18 +125,21 @@ impl GripState {
     /// turned by `quat` (`[w, x, y, z]`) and hanging `sag` (m) below its reference,
     /// [`SET_DOWN_CLEARANCE`] above the floor, and the shift of its centre as it levels on that
     /// corner.
-    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, h: f64) {
+    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, axis: &Vector3<f64>, h: f64) {
         let drop = corner_drop(quat, size) + sag.max(0.0);
         let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
-        self.set_down_shift += (levelling_shift(quat, size) - self.set_down_shift) * follow;
+        self.set_down_shift += (levelling_shift(quat, size, axis) - self.set_down_shift) * follow;
     }
 
     /// Where the carry's end and the release put the parcel relative to the place (m): raised
-    /// for its low corner, and if `aim`, short along y by what its levelling on that corner adds.
-    pub fn set_down_offset(&self, aim: bool) -> [f64; 3] {
-        [0.0, if aim { -self.set_down_shift } else { 0.0 }, self.set_down_raise]
+    /// for its low corner, and if `aim`, short across the grasp `axis` by what its levelling on
+    /// that corner adds.
+    pub fn set_down_offset(&self, aim: bool, axis: &Vector3<f64>) -> [f64; 3] {
+        let short = if aim { -self.set_down_shift } else { 0.0 };
+        let across = across(axis);
+        [across.x * short, across.y * short, self.set_down_raise]
     }
 }
 
@@ -150,36 +156,46 @@ pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
 /// stays, and the centre ends half a side from it on the face nearest the floor. With φ the turn
 /// past that face's level and (s_y, s_z) the sides across the axis as it rests,
 /// `½s_z sin φ + sgn φ · ½s_y (1 − cos φ)`.
-pub fn levelling_shift(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
-    let theta = spin_about_x(&[1.0, 0.0, 0.0, 0.0], quat);
+pub fn levelling_shift(quat: &[f64; 4], size: &[f64; 3], axis: &Vector3<f64>) -> f64 {
+    let theta = spin_about(&[1.0, 0.0, 0.0, 0.0], quat, axis);
     let quarters = (theta / FRAC_PI_2).round();
     let phi = theta - quarters * FRAC_PI_2;
     let (across, up) = if quarters as i64 % 2 == 0 { (size[1], size[2]) } else { (size[2], size[1]) };
     0.5 * up * phi.sin() + phi.signum() * 0.5 * across * (1.0 - phi.cos())
 }
 
-/// Parcel (y, z) relative to the midpoint of the fingertips.
-fn parcel_minus_tips(parcel_position: &[f64; 3], tips: &[Vector3<f64>; 2]) -> [f64; 2] {
-    let mid = |i: usize| 0.5 * (tips[0][i] + tips[1][i]);
-    [parcel_position[1] - mid(1), parcel_position[2] - mid(2)]
+/// Parcel relative to the midpoint of the fingertips, across the grasp `axis` (horizontal) and
+/// up (m).
+fn parcel_minus_tips(parcel_position: &[f64; 3], tips: &[Vector3<f64>; 2], axis: &Vector3<f64>) -> [f64; 2] {
+    let d = Vector3::from(*parcel_position) - 0.5 * (tips[0] + tips[1]);
+    [d.dot(&across(axis)), d.z]
 }
 
-/// The turn about the world x axis (the grasp axis) that takes orientation `reference` to
-/// `now` (unit quaternions `[w, x, y, z]`): the twist angle of `now · reference⁻¹` about x, in
-/// (−π, π].
+/// The horizontal direction across the grasp `axis`: world y for the axis along x.
+pub fn across(axis: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::z().cross(axis)
+}
+
+/// The turn about the world x axis that takes orientation `reference` to `now` (unit
+/// quaternions `[w, x, y, z]`): the twist angle of `now · reference⁻¹` about x, in (−π, π].
 pub fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
-    twist_angle(reference, now, 1)
+    spin_about(reference, now, &Vector3::x())
 }
 
-/// The twist angle about world axis `k` (quaternion component: 1 x, 2 y, 3 z) of
-/// `now · reference⁻¹`, in (−π, π].
-fn twist_angle(reference: &[f64; 4], now: &[f64; 4], k: usize) -> f64 {
+/// The turn about the grasp `axis` (world, unit) that takes orientation `reference` to `now`.
+pub fn spin_about(reference: &[f64; 4], now: &[f64; 4], axis: &Vector3<f64>) -> f64 {
+    twist_angle(reference, now, axis)
+}
+
+/// The twist angle about the world unit vector `axis` of `now · reference⁻¹`, in (−π, π].
+fn twist_angle(reference: &[f64; 4], now: &[f64; 4], axis: &Vector3<f64>) -> f64 {
     let [w1, x1, y1, z1] = *now;
     let [w0, x0, y0, z0] = *reference;
     // now ⊗ conj(reference): the scalar part and the vector part of the product.
     let w = w1 * w0 + x1 * x0 + y1 * y0 + z1 * z0;
     let v = [-w1 * x0 + x1 * w0 - y1 * z0 + z1 * y0, -w1 * y0 + y1 * w0 - z1 * x0 + x1 * z0, -w1 * z0 + z1 * w0 - x1 * y0 + y1 * x0];
-    let angle = 2.0 * v[k - 1].atan2(w);
+    let along = v[0] * axis.x + v[1] * axis.y + v[2] * axis.z;
+    let angle = 2.0 * along.atan2(w);
     if angle > std::f64::consts::PI {
         angle - 2.0 * std::f64::consts::PI
     } else if angle <= -std::f64::consts::PI {
@@ -204,21 +220,21 @@ mod tests {
             let world = edges.map(|[y, z]| (y * theta.cos() - z * theta.sin(), y * theta.sin() + z * theta.cos()));
             let low = if world[0].1 < world[1].1 { 0 } else { 1 };
             let expected = world[low].0 - edges[low][0];
-            let shift = levelling_shift(&quat, &size);
+            let shift = levelling_shift(&quat, &size, &Vector3::x());
             assert!((shift - expected).abs() < 1e-12, "θ {theta}: {shift} vs {expected}");
             assert!(shift * theta > 0.0 && shift.abs() > 0.14 * theta.abs(), "about ½ s_z θ: {shift}");
             let mut grip = GripState::default();
             for _ in 0..240 {
-                grip.raise_for_set_down(&quat, &size, 0.0, 1.0 / 240.0);
+                grip.raise_for_set_down(&quat, &size, 0.0, &Vector3::x(), 1.0 / 240.0);
             }
-            let [x, y, z] = grip.set_down_offset(true);
+            let [x, y, z] = grip.set_down_offset(true, &Vector3::x());
             assert!(x == 0.0 && (y + expected).abs() < 1e-6 && z > 0.0, "{:?}", [x, y, z]);
-            assert_eq!(grip.set_down_offset(false)[1], 0.0);
+            assert_eq!(grip.set_down_offset(false, &Vector3::x())[1], 0.0);
         }
-        assert_eq!(levelling_shift(&[1.0, 0.0, 0.0, 0.0], &size), 0.0);
+        assert_eq!(levelling_shift(&[1.0, 0.0, 0.0, 0.0], &size, &Vector3::x()), 0.0);
         // Turned past 45° it settles on its side: 0.1 rad past a quarter turn, the sides swap.
         let theta = FRAC_PI_2 + 0.1;
-        let side = levelling_shift(&[(0.5 * theta).cos(), (0.5 * theta).sin(), 0.0, 0.0], &size);
+        let side = levelling_shift(&[(0.5 * theta).cos(), (0.5 * theta).sin(), 0.0, 0.0], &size, &Vector3::x());
         assert!((side - (0.5 * 0.4 * 0.1f64.sin() + 0.5 * 0.3 * (1.0 - 0.1f64.cos()))).abs() < 1e-12, "{side}");
     }
 
@@ -234,23 +250,23 @@ mod tests {
         assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
         let mut grip = GripState::default();
         for _ in 0..240 {
-            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
+            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, &Vector3::x(), 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         // Within the sensor's tolerance of level the carry ends at the place.
         let tiny = 0.004f64;
         for _ in 0..240 {
-            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
+            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, &Vector3::x(), 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
         // A level parcel hanging 8 mm below its reference: the carry ends that much higher, and
         // one hanging above its reference is not lowered for it.
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, 1.0 / 240.0);
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, &Vector3::x(), 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (0.008 + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, 1.0 / 240.0);
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, &Vector3::x(), 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
     }
@@ -275,13 +291,13 @@ mod tests {
     fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x() };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
-        let mut grip = GripState::at_lift_off(&inputs, &tips);
+        let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
         let pitch = 0.05f64;
         inputs.parcel_quat = [(0.5 * pitch).cos(), 0.0, (0.5 * pitch).sin(), 0.0];
-        assert!((twist_angle(&grip.reference, &inputs.parcel_quat, 2) - pitch).abs() < 1e-12);
+        assert!((twist_angle(&grip.reference, &inputs.parcel_quat, &Vector3::y()) - pitch).abs() < 1e-12);
         assert!(spin_about_x(&grip.reference, &inputs.parcel_quat).abs() < 1e-12, "no spin about x");
         let h = 1.0 / 240.0;
         grip.update(&held, &inputs, 0.0, 150.0, h);
@@ -299,8 +315,8 @@ mod tests {
         let level = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let h = 1.0 / 240.0;
         let demand_after_jump = |fc: &ForceClosureParams| {
-            let held = HeldParcel { params: fc, mass: 8.0, size: &size };
-            let mut grip = GripState::at_lift_off(&level, &tips);
+            let held = HeldParcel { params: fc, mass: 8.0, size: &size, axis: Vector3::x() };
+            let mut grip = GripState::at_lift_off(&level, &tips, &Vector3::x());
             let moment = grip.update(&held, &Inputs { parcel_quat: about_x(0.002), ..level }, 0.0, 150.0, h);
             (moment, grip.moment_demand)
         };
@@ -320,15 +336,15 @@ mod tests {
     fn a_turned_sliding_parcel_gets_a_capped_restoring_moment_and_more_squeeze() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 8.0, size: &size };
+        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x() };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
-        let mut grip = GripState::at_lift_off(&inputs, &tips);
+        let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
         assert_eq!(grip.lift_offset, [0.0, 0.0]);
         let h = 1.0 / 240.0;
         inputs.parcel_quat = about_x(0.1);
         inputs.parcel_position[2] -= 0.01;
-        let slip = grip.slip(&inputs.parcel_position, &tips);
+        let slip = grip.slip(&inputs.parcel_position, &tips, &Vector3::x());
         assert!((slip - 0.01).abs() < 1e-12);
         let moment = grip.update(&held, &inputs, slip, 150.0, h);
         assert_eq!(moment, -fc.mu_torsion * 200.0);
@@ -342,7 +358,7 @@ mod tests {
         assert!(grip.wrist_turn < 0.0);
         // With the spin loop off the target stays where it was.
         let off = ForceClosureParams { spin_bandwidth: 0.0, ..fc };
-        let mut still = GripState::at_lift_off(&inputs, &tips);
+        let mut still = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
         inputs.parcel_quat = about_x(0.2);
         still.update(&HeldParcel { params: &off, ..held }, &inputs, slip, 150.0, h);
         assert_eq!(still.wrist_turn, 0.0);

@@ -26,6 +26,13 @@ pub struct Params {
     pub base_half_spacing: f64,
     /// Parcel size (x, y, z) (m): the approach needs its faces.
     pub parcel_size: [f64; 3],
+    /// The parcel's turn about the vertical on the floor (rad, within ±π/4), as perception
+    /// sees it.
+    pub parcel_yaw: f64,
+    /// Push along the turned x faces' normal (the grasp axis turned from world x by
+    /// `parcel_yaw`); false: along world x whatever the yaw, and the pushes' couple on the turned
+    /// faces squares the parcel.
+    pub grasp_along_yaw: bool,
     /// Fingertip sphere radius (m).
     pub fingertip_radius: f64,
     /// Downward pitch of the tool axis from the horizontal (rad). The fingertip is a sphere, so
@@ -75,6 +82,8 @@ impl Default for Params {
             gravity: [0.0, 0.0, -9.81],
             base_half_spacing: 0.78,
             parcel_size: [0.2, 0.2, 0.2],
+            parcel_yaw: 0.0,
+            grasp_along_yaw: true,
             fingertip_radius: 0.04,
             tool_pitch: 0.2,
             max_tool_yaw: 2.4,
@@ -129,6 +138,7 @@ impl Params {
             ("gravity", &self.gravity, Bound::Finite),
             ("base_half_spacing", &[self.base_half_spacing], Bound::Positive),
             ("parcel_size", &self.parcel_size, Bound::Positive),
+            ("parcel_yaw", &[self.parcel_yaw], Bound::QuarterTurn),
             ("fingertip_radius", &[self.fingertip_radius], Bound::Positive),
             ("tool_pitch", &[self.tool_pitch], Bound::Finite),
             ("max_tool_yaw", &[self.max_tool_yaw], Bound::NonNegative),
@@ -217,6 +227,7 @@ enum Bound {
     AtLeastOne,
     UnitInterval,
     UnitIntervalOpen,
+    QuarterTurn,
 }
 
 impl Bound {
@@ -229,6 +240,7 @@ impl Bound {
                 Bound::AtLeastOne => v >= 1.0,
                 Bound::UnitInterval => (0.0..=1.0).contains(&v),
                 Bound::UnitIntervalOpen => v > 0.0 && v <= 1.0,
+                Bound::QuarterTurn => v.abs() <= std::f64::consts::FRAC_PI_4,
             }
     }
 
@@ -240,6 +252,7 @@ impl Bound {
             Bound::AtLeastOne => "must be finite and >= 1",
             Bound::UnitInterval => "must be in [0, 1]",
             Bound::UnitIntervalOpen => "must be in (0, 1]",
+            Bound::QuarterTurn => "must be finite and within ±π/4",
         }
     }
 }
@@ -288,6 +301,7 @@ mod tests {
             ("hybrid.kp", Box::new(|p| p.hybrid.kp[4] = -3.0)),
             ("trajectory.duration", Box::new(|p| p.trajectory.duration = 0.0)),
             ("parcel_size", Box::new(|p| p.parcel_size[1] = f64::INFINITY)),
+            ("parcel_yaw", Box::new(|p| p.parcel_yaw = -0.8)),
             ("estimator.filter_gain", Box::new(|p| p.estimator.filter_gain = 1.5)),
             ("control_step", Box::new(|p| p.control_step = 0.0)),
         ];

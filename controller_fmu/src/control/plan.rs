@@ -86,7 +86,8 @@ pub struct Plan {
     pub models: [Arm<7>; 2],
     /// The same arms with A3 held, for the inverse kinematics of the 6-DoF mode.
     models_locked: [Arm<6>; 2],
-    /// Each arm's push direction (world): +x for arm 1, −x for arm 2.
+    /// Each arm's push direction (world), along the normal of the parcel's x faces: +x for
+    /// arm 1 and −x for arm 2, turned by the parcel's yaw.
     pub push: [Vector3<f64>; 2],
     /// Each arm's pre-grasp configuration, from inverse kinematics.
     pub pregrasp_q: [SVector<f64, 7>; 2],
@@ -137,7 +138,10 @@ impl Plan {
             params,
             models,
             models_locked: [build6(&bases[0]).map_err(model_error)?, build6(&bases[1]).map_err(model_error)?],
-            push: [Vector3::x(), -Vector3::x()],
+            push: {
+                let yaw = if params.grasp_along_yaw { params.parcel_yaw } else { 0.0 };
+                [1.0, -1.0].map(|s| Vector3::new(s * yaw.cos(), s * yaw.sin(), 0.0))
+            },
             pregrasp_q: [SVector::zeros(); 2],
             tool_aim: [ToolAim { pitch: params.tool_pitch, yaw: 0.0 }; 2],
             durations: Timeline::requested_durations(&params.schedule, params.trajectory.duration),
@@ -384,9 +388,22 @@ impl Plan {
     /// off the placed parcel's face, the tool's orientation and height kept.
     pub fn retreat_goal(&self, arm: usize, start: &Matrix4<f64>) -> Matrix4<f64> {
         let p = &self.params;
-        let mut goal = *start;
-        goal[(0, 3)] = p.trajectory.place[0] - self.push[arm].x * (0.5 * p.parcel_size[0] + p.fingertip_radius + p.schedule.clearance);
-        goal
+        let axis = self.grasp_axis();
+        let along = Vector3::from(p.trajectory.place).dot(&axis) - self.push[arm].dot(&axis) * (0.5 * p.parcel_size[0] + p.fingertip_radius + p.schedule.clearance);
+        let from = se3::translation(start);
+        se3::transform(&se3::rotation(start), &(from - axis * from.dot(&axis) + axis * along))
+    }
+
+    /// The grasp axis: the world direction of arm 1's push (+x turned by the parcel's yaw).
+    pub fn grasp_axis(&self) -> Vector3<f64> {
+        self.push[0]
+    }
+
+    /// A world vector `v` in the grasp's frame: along the grasp axis, across it (horizontal),
+    /// and up; world x, y, z for a parcel without yaw.
+    pub fn in_grasp_frame(&self, v: &[f64; 3]) -> [f64; 3] {
+        let (v, axis) = (Vector3::from(*v), self.grasp_axis());
+        [v.dot(&axis), v.dot(&super::grip::across(&axis)), v.z]
     }
 
     /// `arm`'s retreat from the fingertip pose `start`, sampled from joint configuration `q`.
@@ -578,6 +595,28 @@ mod tests {
     /// `thesis` episode 2 (seed 1): a 0.336 m long parcel at x = 0.189 m puts its +x face
     /// 0.39 m from arm 2's base in x. No pitch reaches it with the tool in the base's plane (A4
     /// folds to its limit); the tool turned toward the push does, with the wrist off the face.
+    /// A parcel turned by 0.15 rad on the floor: the pushes lie along its turned x faces'
+    /// normal, the grasp frame takes that axis to x, and the retreat backs off along it.
+    #[test]
+    fn a_turned_parcel_is_grasped_along_its_faces_normal() {
+        let yaw = 0.15f64;
+        let plan = Plan::new(Params { parcel_yaw: yaw, ..Params::default() }, crate::model::IIWA14_URDF).unwrap();
+        let axis = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        assert!((plan.push[0] - axis).norm() < 1e-15 && (plan.push[1] + axis).norm() < 1e-15);
+        let [along, across, up] = plan.in_grasp_frame(&[axis.x, axis.y, 0.5]);
+        assert!((along - 1.0).abs() < 1e-15 && across.abs() < 1e-15 && up == 0.5);
+        let pick = Vector3::from(plan.params.trajectory.pick);
+        for arm in 0..2 {
+            let off = plan.nominal_grasp_position(arm) - pick;
+            assert!(off.cross(&axis).norm() < 1e-12, "arm {arm}'s fingertip lies on the grasp axis through the pick: {off:?}");
+            let start = plan.fingertip_target(arm, plan.params.trajectory.place, 0.0, plan.tool_aim[arm]);
+            let back = se3::translation(&plan.retreat_goal(arm, &start)) - se3::translation(&start);
+            assert!((back.norm() - plan.params.schedule.clearance).abs() < 1e-9 && back.dot(&plan.push[arm]) < 0.0, "{back:?}");
+        }
+        let square = Plan::new(Params { parcel_yaw: yaw, grasp_along_yaw: false, ..Params::default() }, crate::model::IIWA14_URDF).unwrap();
+        assert_eq!(square.grasp_axis(), Vector3::x());
+    }
+
     #[test]
     fn a_long_parcel_by_a_base_is_reached_with_the_tool_turned_toward_the_push() {
         let size = [0.336, 0.267, 0.302];

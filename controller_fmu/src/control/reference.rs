@@ -112,10 +112,12 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
         Phase::Done => retreat(0.0),
         Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
             let push = plan.push[arm];
+            let axis = plan.grasp_axis();
             // The nominal fingertip centre: the parcel reference, offset to its face.
             let half = 0.5 * p.parcel_size[0] + p.fingertip_radius;
-            // The fingertip turned with the grasp line by the levelling tilt about y (small angle).
-            let tilt = Vector3::y().cross(&(-push * half)) * contact.grasp_tilt;
+            // The fingertip turned with the grasp line by the levelling tilt about the horizontal
+            // across it (small angle).
+            let tilt = super::grip::across(&axis).cross(&(-push * half)) * contact.grasp_tilt;
             let (mut position, mut velocity, mut acceleration) = match phase {
                 Phase::Carry => (
                     Vector3::from(reference.position) - push * half + segment.carry_offset + tilt,
@@ -141,17 +143,18 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             let rotation = match phase {
                 Phase::Squeeze => plan.tool_rotation(arm, &position, aim),
                 Phase::Release => {
-                    let r0 = turned_about_x(&segment.carry_rotation, contact.wrist_turn);
+                    let r0 = turned_about(&axis, &segment.carry_rotation, contact.wrist_turn);
                     let deflection = se3::log_so3(&(r0.transpose() * se3::rotation(pose)));
                     r0 * se3::exp_so3(&(deflection * quintic_time_scaling(since, duration).0))
                 }
-                Phase::Carry => turned_about_x(&segment.carry_rotation, contact.wrist_turn),
+                Phase::Carry => turned_about(&axis, &segment.carry_rotation, contact.wrist_turn),
                 _ => segment.carry_rotation,
             };
             // Along the push the position is force-controlled: desire where the tip is.
-            position.x = pose[(0, 3)];
-            velocity.x = 0.0;
-            acceleration.x = 0.0;
+            let tip = se3::translation(pose);
+            position = position - axis * position.dot(&axis) + axis * tip.dot(&axis);
+            velocity -= axis * velocity.dot(&axis);
+            acceleration -= axis * acceleration.dot(&axis);
             let (twist, twist_rate) = desired_body_twist(&rotation, &velocity, &acceleration);
             Some(HybridTarget {
                 pose: se3::transform(&rotation, &position),
@@ -160,16 +163,16 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                 push_direction: Some(push),
                 force: contact.push,
                 measured_force: contact.measured,
-                // About the grasp axis (world x), in the fingertip's frame.
-                moment: se3::rotation(pose).transpose() * Vector3::x() * contact.spin_moment,
+                // About the grasp axis, in the fingertip's frame.
+                moment: se3::rotation(pose).transpose() * axis * contact.spin_moment,
             })
         }
     }
 }
 
-/// `r` turned by `angle` about world x, the grasp axis.
-fn turned_about_x(r: &Matrix3<f64>, angle: f64) -> Matrix3<f64> {
-    se3::exp_so3(&(Vector3::x() * angle)) * r
+/// `r` turned by `angle` about the grasp `axis` (world).
+fn turned_about(axis: &Vector3<f64>, r: &Matrix3<f64>, angle: f64) -> Matrix3<f64> {
+    se3::exp_so3(&(axis * angle)) * r
 }
 
 /// Body twist and its rate of a frame with constant rotation `r` moving at world velocity `v`
