@@ -303,9 +303,11 @@ pub struct Episode {
 }
 
 /// How long past its planned end an episode runs on while the controller still carries,
-/// releases or retreats (s): the speed governor slows a carry, the retreat's re-timing lengthens
-/// a retreat.
-pub const LATE_GRACE_S: f64 = 3.0;
+/// releases or retreats (s): the speed governor slows a carry, the set-down of a turned or
+/// sagging parcel lengthens the release (up to about 2 s), the retreat's re-timing lengthens a
+/// retreat. At 3 s, 18 of 2000 `warehouse-limits-report` episodes were cut off still
+/// retreating.
+pub const LATE_GRACE_S: f64 = 8.0;
 
 /// Run one episode of `scenario` against `plant` with `backend`.
 ///

@@ -231,13 +231,13 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// 111 of the first 200 `thesis` parcels through these sensors stopped with A7 past its
 /// datasheet speed. Now the estimate turns with the tools between samples (28 stopped) and the
 /// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
-/// 0.06 s (6 stopped; these two at 1.52× and 1.13× with the 0.06 s correction).
+/// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
-    for (index, mass) in [(57, 5.771), (68, 3.412)] {
-        // The set-down and the turn counted as slip each save 57 too: pinned as it came, without them.
+    for (index, mass) in [(68, 3.412), (110, 2.211)] {
+        // The set-down and the turn counted as slip save some too: pinned without them.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.perception.turn_time_constant = c.perception.filter_time_constant;
             c.schedule.set_down_speed = 0.0;
@@ -267,13 +267,13 @@ fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
 }
 
 /// The `fastest` carry's velocity margin. TOPP-RA rides the velocity bound from the lift on;
-/// a parcel still settling between the fingertips (7.1 and 7.5 kg here) disturbs the tracking,
+/// a parcel still settling between the fingertips (6.2 and 6.9 kg here) disturbs the tracking,
 /// and A4 overshot the reference's 92 % by more than 8 %. Timed for 85 % it stays inside.
 #[test]
 fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
     use controller_fmu::control::timing::TimingMode;
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(17, 7.136), (155, 7.464)] {
+    for (index, mass) in [(40, 6.164), (108, 6.926)] {
         let fastest = |sc: &mut parcel_lift::master::Scenario| sc.controller.trajectory.timing = TimingMode::Fastest;
         // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| {
@@ -305,22 +305,22 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 /// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (44, 206, 248). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 40, 52, 58). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(44, 3.933), (206, 3.858), (248, 8.533)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(40, 8.984), (52, 5.349), (58, 6.544)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
 /// its level bottom, and its low corner met the floor while the carry still brought it down and
 /// sideways: the floor turned it back against the torsional friction, whose impulse spun the
-/// tools (episode 33: both A7 from 0.3 to 1.8 and 2.6 rad/s within one control step, the low
-/// corner at the floor). Now the carry ends with that corner above the floor and the release
+/// tools (episode 33 when the fix came: both A7 from 0.3 to 1.8 and 2.6 rad/s within one control
+/// step, the low corner at the floor; pinned now on 26 and 66). Now the carry ends with that corner above the floor and the release
 /// lowers the parcel at most at `schedule.set_down_speed`.
 #[test]
 fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
-    warehouse_saved(&[(33, 2.412), (66, 4.225)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(26, 11.019), (66, 4.226)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
@@ -330,7 +330,7 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// (`force_closure.turn_onset`, `turn_speed`).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    warehouse_saved(&[(179, 5.998), (509, 7.776)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(13, 6.416), (58, 6.544)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
@@ -339,7 +339,7 @@ fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
 /// 9°). The carry now ends that much short of the place (`schedule.aim_set_down`).
 #[test]
 fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
-    warehouse_saved(&[(97, 3.962), (420, 2.352)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+    warehouse_saved(&[(97, 3.962), (235, 8.277)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
@@ -354,12 +354,13 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 
 /// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
 /// included: a camera sample that moves the measured turn reads as a spike in the turn rate,
-/// the squeeze jumped by 15–40 % in one step (episode 48: 165 -> 194 N and 230 -> 284 N), the
+/// the squeeze jumped by 15–40 % in one step (episode 48 before the floor yaw was applied: 165 ->
+/// 194 N and 230 -> 284 N), the
 /// slip floor kept it, and the jump in push spun a tool. It is now sized for the holding terms
 /// alone (`force_closure.torsion_from_hold`).
 #[test]
 fn a_turn_rate_spike_does_not_latch_the_squeeze() {
-    warehouse_saved(&[(48, 6.070), (59, 11.120)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(139, 1.772), (204, 6.880)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -390,11 +391,24 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395: 11.2 and 10.9 mm short in x). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 76 and 88). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(356, 2.237), (395, 2.810)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(76, 5.362), (88, 2.481)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
+}
+
+/// The master's grace past the planned end. A turned parcel's set-down lengthens the release
+/// (episode 287 of `warehouse`: 1.8 s, the parcel turned 15°), the retreat follows, and at 3 s
+/// of grace the episode was cut off still retreating and counted `incomplete`; it now runs to
+/// its end and is judged there (missed by 5 cm: the parcel levelled off the place).
+#[test]
+fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    let draw = envelope.draw(1, 287);
+    assert!((draw.mass_kg - 1.394).abs() < 1e-3, "episode 287 draws {} kg", draw.mass_kg);
+    let s = run_scenario(&envelope.scenario(&draw)).expect("runs").summary;
+    assert_eq!(s.failure.as_deref(), Some("missed_target"), "{:?}", s.failure_detail);
 }
