@@ -45,7 +45,8 @@ def test_the_outputs_are_the_controllers_inputs_and_the_inputs_its_torques(plant
     assert by_causality(p, "input") == sorted(TAU)
     assert len(by_causality(p, "output")) == 37
     params = set(by_causality(p, "parameter"))
-    assert {"parcel_mass", "parcel_size[1]", "parcel_com_offset[3]", "mu", "torsional_friction", "timestep"} <= params
+    assert {"parcel_mass", "parcel_size[1]", "parcel_com_offset[3]", "parcel_yaw", "mu", "torsional_friction", "timestep"} <= params
+    assert len(params) == 34
 
 
 def test_the_fmu_bundles_mujoco_and_finds_it_through_origin(plant):
