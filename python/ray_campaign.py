@@ -127,7 +127,6 @@ def summarize(table, first, envelope_arg, wall, cpus, ray_info):
         "controller": first["controller"],
         "plant": first["plant"],
         "envelope": envelope,
-        "not_applied": first["not_applied"],
         "ray": ray_info,
     }
 

@@ -29,14 +29,14 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         let rel = (ra.mass_estimate_kg - mj.mass_estimate_kg).abs() / mj.mass_estimate_kg;
         assert!(rel < 0.05, "m̂ rapier {} vs MuJoCo {}", ra.mass_estimate_kg, mj.mass_estimate_kg);
         assert!(ra.max_slip_m < 0.01, "rapier slip {}", ra.max_slip_m);
-        // The carry's peak squeeze, rapier over MuJoCo. Measured: 0.985 in the default case
-        // (84.1 against 85.4 N); in fig. 4.2's non-adaptive case 1.469 (123.8 against 84.2 N):
-        // rapier's rigid contacts spike for one step at touch-down, the end of the carry's
-        // descent, and the slip loop answers the spike with more squeeze.
-        // The spike moves with every change to the carry's end (the history of the number is in
-        // the commits). Each pinned within ±0.05.
+        // The carry's peak squeeze, rapier over MuJoCo. Measured: 1.001 in both cases (80.6
+        // against 80.6 N; fig. 4.2's non-adaptive case 80.7 against 80.6 N). Until the carry ended
+        // higher by the parcel's sag (`schedule.set_down_sag`) the touch-down fell in the carry in
+        // fig. 4.2's case, rapier's rigid contacts spiked for one step there and the slip loop
+        // answered with more squeeze: 1.469 (123.8 against 84.2 N); the spike is now in the
+        // release (rapier's peak squeeze 100.4 N). Each pinned within ±0.05.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
-        let measured = if row.case.group == "fig-4.2" { 1.469 } else { 0.985 };
+        let measured = 1.001;
         assert!(
             (ratio - measured).abs() < 0.05,
             "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",

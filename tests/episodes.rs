@@ -51,9 +51,10 @@ fn adaptive_tracks_better_than_non_adaptive() {
     let adaptive = run(&scenario(5.0, 0.2, true)).summary;
     let fixed = run(&scenario(5.0, 0.2, false)).summary;
     assert!(fixed.verdicts.thesis.success, "{:?}", fixed.verdicts);
-    // Measured 2.0026e-5 m² with the wrists levelling the parcel (1.7512e-5 before; 3.1649e-4
-    // before issue 13's timing), pinned within 5 %.
-    assert!((fixed.position_mse_m2 - 2.0026e-5).abs() < 0.05 * 2.0026e-5, "non-adaptive carry MSE {}", fixed.position_mse_m2);
+    // Measured 2.1455e-5 m² with the carry's end raised by the parcel's sag (2.0026e-5 before;
+    // 1.7512e-5 before the wrists levelled the parcel; 3.1649e-4 before issue 13's timing),
+    // pinned within 5 %.
+    assert!((fixed.position_mse_m2 - 2.1455e-5).abs() < 0.05 * 2.1455e-5, "non-adaptive carry MSE {}", fixed.position_mse_m2);
     assert!(
         fixed.position_mse_m2 > adaptive.position_mse_m2,
         "non-adaptive {} vs adaptive {}",

@@ -22,7 +22,7 @@ import ray_campaign  # noqa: E402
 
 SAME_IN_BOTH = ["count", "indices", "failures", "failure_rate", "failure_rate_ci95", "by_failure",
                 "velocity_limit_exceeded", "cell_failures", "cell_failure_rate", "cell_failure_rate_ci95",
-                "thesis_failures", "thesis_failure_rate", "thesis_failure_rate_ci95", "seed", "controller", "plant", "envelope", "not_applied"]
+                "thesis_failures", "thesis_failure_rate", "thesis_failure_rate_ci95", "seed", "controller", "plant", "envelope"]
 
 
 def test_ray_shards_merge_into_the_local_campaign(tmp_path):

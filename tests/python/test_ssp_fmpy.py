@@ -51,7 +51,7 @@ def test_fmpy_reads_the_ssd_against_the_ssp_schema():
     by_name = {p.name: p.value for p in params}
     assert by_name["plant.parcel_mass"] == 5.0 and by_name["controller.trajectory.duration"] == 2.0
     assert by_name["controller.estimator.adaptive"] is True
-    assert len([p for p in params if p.name.startswith("plant.")]) == 33
+    assert len([p for p in params if p.name.startswith("plant.")]) == 34
 
 
 def test_fmpy_simulates_the_ssp_and_reproduces_the_run(reference):
