@@ -611,7 +611,7 @@ pub const FIXES: [Fix; 17] = [
         class: "Squeeze latched at a turn-rate spike",
         mode: "velocity_limit",
         cause: "The torsional squeeze was sized for the spin loop's whole demand, its damping term included; a camera sample moving the measured \
-                turn reads as a spike in the turn rate, the squeeze jumped by 15–40 % in one step, the slip floor kept it, and the jump in push \
+                turn reads as a spike in the turn rate, the squeeze jumped by 18–41 % in one step, the slip floor kept it, and the jump in push \
                 spun a tool (A7)",
         fix: "The squeeze is sized for the loop's holding terms (proportional and integral) only; the damping still acts in the moment \
               (`force_closure.torsion_from_hold`)",

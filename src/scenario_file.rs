@@ -1,17 +1,18 @@
 //! A scenario file (TOML) and the keys it sets explicitly. The file's `[controller]` table holds
 //! the controller's beliefs, which are kept as written; the keys that are geometry of the cell
-//! (pick, place, fingertip radius, base spacing, gravity) have their source in `[scene]` (and
+//! (pick, place, the parcel's yaw, fingertip radius, base spacing, gravity) have their source in `[scene]` (and
 //! `place_xy`), so a `[controller]` value that disagrees with its source is refused, naming both.
 
 use crate::master::Scenario;
 
 /// A `[controller]` key that is derived from the cell, and the key it is derived from.
-const DERIVED: [(&str, &str); 5] = [
+const DERIVED: [(&str, &str); 6] = [
     ("controller.fingertip_radius", "scene.fingertip_radius"),
     ("controller.base_half_spacing", "scene.base_half_spacing"),
     ("controller.gravity", "scene.gravity"),
     ("controller.trajectory.pick", "scene.parcel_start_xy (and the believed parcel size: it rests on the floor)"),
     ("controller.trajectory.place", "place_xy (and the believed parcel size: it rests on the floor)"),
+    ("controller.parcel_yaw", "scene.parcel_yaw"),
 ];
 
 /// A scenario as read, before flags change it and the derived keys are checked.
@@ -36,6 +37,7 @@ fn derived_value(sc: &Scenario, key: &str) -> Vec<f64> {
         "controller.gravity" => c.gravity.to_vec(),
         "controller.trajectory.pick" => c.trajectory.pick.to_vec(),
         "controller.trajectory.place" => c.trajectory.place.to_vec(),
+        "controller.parcel_yaw" => vec![c.parcel_yaw],
         _ => unreachable!("a key of DERIVED"),
     }
 }
@@ -149,6 +151,7 @@ mod tests {
             ("[controller]\ngravity = [0.0, 0.0, -9.8]\n", "controller.gravity", "scene.gravity"),
             ("[controller.trajectory]\npick = [0.1, -0.4, 0.1]\n", "controller.trajectory.pick", "scene.parcel_start_xy"),
             ("place_xy = [0.1, 0.4]\n[controller.trajectory]\nplace = [0.0, 0.4, 0.1]\n", "controller.trajectory.place", "place_xy"),
+            ("[scene]\nparcel_yaw = 0.1\n[controller]\nparcel_yaw = 0.0\n", "controller.parcel_yaw", "scene.parcel_yaw"),
         ];
         for (text, key, source) in cases {
             let err = resolve(text).unwrap_err();

@@ -354,7 +354,7 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 
 /// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
 /// included: a camera sample that moves the measured turn reads as a spike in the turn rate,
-/// the squeeze jumped by 15–40 % in one step (episode 48 before the floor yaw was applied: 165 ->
+/// the squeeze jumped by 18–41 % in one step (episode 48 before the floor yaw was applied: 165 ->
 /// 194 N and 230 -> 284 N), the
 /// slip floor kept it, and the jump in push spun a tool. It is now sized for the holding terms
 /// alone (`force_closure.torsion_from_hold`).

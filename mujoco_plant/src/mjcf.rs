@@ -178,8 +178,8 @@ pub fn scene_mjcf(spec: &SceneSpec) -> Result<String, MjcfError> {
     // The start state; qpos order follows the body order above: arm 1 A1…A7, arm 2 A1…A7,
     // parcel position and quaternion.
     let mut qpos: Vec<f64> = spec.arm_start_q.iter().flatten().copied().collect();
-    let (w, z) = ((0.5 * spec.parcel_yaw).cos(), (0.5 * spec.parcel_yaw).sin());
-    qpos.extend([spec.parcel_start_xy[0], spec.parcel_start_xy[1], 0.5 * spec.parcel_size[2], w, 0.0, 0.0, z]);
+    qpos.extend([spec.parcel_start_xy[0], spec.parcel_start_xy[1], 0.5 * spec.parcel_size[2]]);
+    qpos.extend(spec.parcel_start_quat());
     x.open("keyframe", &[]);
     x.leaf("key", &[("name", "start".into()), ("qpos", nums(&qpos))]);
     x.close(); // keyframe
@@ -305,8 +305,7 @@ fn parcel(x: &mut Xml, spec: &SceneSpec) {
     // Solid-box inertia about the CoM (wherever the offset puts it).
     let inertia = [m / 12.0 * (sy * sy + sz * sz), m / 12.0 * (sx * sx + sz * sz), m / 12.0 * (sx * sx + sy * sy)];
     let [px, py] = spec.parcel_start_xy;
-    let yaw = [(0.5 * spec.parcel_yaw).cos(), 0.0, 0.0, (0.5 * spec.parcel_yaw).sin()];
-    x.open("body", &[("name", PARCEL.into()), ("pos", nums(&[px, py, 0.5 * sz])), ("quat", nums(&yaw))]);
+    x.open("body", &[("name", PARCEL.into()), ("pos", nums(&[px, py, 0.5 * sz])), ("quat", nums(&spec.parcel_start_quat()))]);
     x.leaf("freejoint", &[("name", format!("{PARCEL}_free"))]);
     x.leaf("inertial", &[("pos", nums(&spec.parcel_com_offset)), ("mass", num(m)), ("diaginertia", nums(&inertia))]);
     x.leaf(

@@ -239,6 +239,11 @@ impl SceneSpec {
         Ok(())
     }
 
+    /// The parcel's start orientation, turned by `parcel_yaw` about the vertical (`[w, x, y, z]`).
+    pub fn parcel_start_quat(&self) -> [f64; 4] {
+        [(0.5 * self.parcel_yaw).cos(), 0.0, 0.0, (0.5 * self.parcel_yaw).sin()]
+    }
+
     /// The physics step the plant takes: `timestep` × the profile's
     /// [`timestep_factor`](Physics::timestep_factor) (s).
     pub fn effective_timestep(&self) -> f64 {

@@ -258,7 +258,7 @@ impl Controller {
         let eval0 = eval(0);
         let eval1 = eval(1);
         let evals = [&eval0, &eval1];
-        // The squeezed parcel moves with the fingertips along x.
+        // The squeezed parcel moves with the fingertips along the grasp axis.
         let parcel_v_along = 0.5 * evals.iter().map(|e| e.fingertip_velocity().dot(&axis)).sum::<f64>();
 
         // Grip: the spin and slip loops while the parcel is held.

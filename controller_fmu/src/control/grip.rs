@@ -26,7 +26,8 @@ pub struct GripState {
     /// proportional and integral terms (all three without `torsion_from_hold`), before the bound
     /// of what they hold at their present normal forces; it sets the torsional squeeze.
     pub moment_demand: f64,
-    /// The moment both fingertips were asked to exert, within that bound (N·m, about +x).
+    /// The moment both fingertips were asked to exert, within that bound (N·m, about the grasp
+    /// axis).
     pub moment: f64,
     /// The last step's slip of the parcel between the fingertips since lift-off (m).
     pub last_slip: f64,
@@ -48,8 +49,9 @@ pub struct GripState {
     /// corner would meet the floor while the carry still moves it down and sideways; see
     /// [`GripState::raise_for_set_down`].
     pub set_down_raise: f64,
-    /// How far the parcel's centre moves along world y as it levels on its low corner at the
-    /// set-down (m), see [`levelling_shift`]; the carry ends that much short of the place.
+    /// How far the parcel's centre moves across the grasp axis (world y without yaw) as it
+    /// levels on its low corner at the set-down (m), see [`levelling_shift`]; the carry ends
+    /// that much short of the place.
     pub set_down_shift: f64,
 }
 
@@ -113,7 +115,7 @@ impl GripState {
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         let wrist_turn = self.wrist_turn - level_rate * spin * h;
-        let pitch = twist_angle(&self.reference, &inputs.parcel_quat, &across(&held.axis));
+        let pitch = spin_about(&self.reference, &inputs.parcel_quat, &across(&held.axis));
         let grasp_tilt = self.grasp_tilt - fc.pitch_level_rate * pitch * h;
         *self = Self { last_spin: spin, integral, moment_demand: holding, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
         moment
@@ -151,8 +153,8 @@ pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
     0.5 * (row_z.iter().zip(size).map(|(r, s)| r.abs() * s).sum::<f64>() - size[2])
 }
 
-/// How far along world y the centre of a box of `size` turned by `quat` (`[w, x, y, z]`) about
-/// the grasp axis (world x) moves when it settles by pivoting on its low edge (m): the edge
+/// How far across the grasp `axis` the centre of a box of `size` turned by `quat` (`[w, x, y, z]`)
+/// about that axis moves when it settles by pivoting on its low edge (m): the edge
 /// stays, and the centre ends half a side from it on the face nearest the floor. With φ the turn
 /// past that face's level and (s_y, s_z) the sides across the axis as it rests,
 /// `½s_z sin φ + sgn φ · ½s_y (1 − cos φ)`.
@@ -182,13 +184,10 @@ pub fn spin_about_x(reference: &[f64; 4], now: &[f64; 4]) -> f64 {
     spin_about(reference, now, &Vector3::x())
 }
 
-/// The turn about the grasp `axis` (world, unit) that takes orientation `reference` to `now`.
+/// The turn about the world unit vector `axis` (the grasp axis, or the horizontal across it)
+/// that takes orientation `reference` to `now`: the twist angle of `now · reference⁻¹` about
+/// `axis`, in (−π, π].
 pub fn spin_about(reference: &[f64; 4], now: &[f64; 4], axis: &Vector3<f64>) -> f64 {
-    twist_angle(reference, now, axis)
-}
-
-/// The twist angle about the world unit vector `axis` of `now · reference⁻¹`, in (−π, π].
-fn twist_angle(reference: &[f64; 4], now: &[f64; 4], axis: &Vector3<f64>) -> f64 {
     let [w1, x1, y1, z1] = *now;
     let [w0, x0, y0, z0] = *reference;
     // now ⊗ conj(reference): the scalar part and the vector part of the product.
@@ -297,7 +296,7 @@ mod tests {
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
         let pitch = 0.05f64;
         inputs.parcel_quat = [(0.5 * pitch).cos(), 0.0, (0.5 * pitch).sin(), 0.0];
-        assert!((twist_angle(&grip.reference, &inputs.parcel_quat, &Vector3::y()) - pitch).abs() < 1e-12);
+        assert!((spin_about(&grip.reference, &inputs.parcel_quat, &Vector3::y()) - pitch).abs() < 1e-12);
         assert!(spin_about_x(&grip.reference, &inputs.parcel_quat).abs() < 1e-12, "no spin about x");
         let h = 1.0 / 240.0;
         grip.update(&held, &inputs, 0.0, 150.0, h);

@@ -592,9 +592,6 @@ mod tests {
         assert_eq!(plan.pregrasp_q[0][2], 0.0, "A3 stays at 0 in the locked-A3 mode");
     }
 
-    /// `thesis` episode 2 (seed 1): a 0.336 m long parcel at x = 0.189 m puts its +x face
-    /// 0.39 m from arm 2's base in x. No pitch reaches it with the tool in the base's plane (A4
-    /// folds to its limit); the tool turned toward the push does, with the wrist off the face.
     /// A parcel turned by 0.15 rad on the floor: the pushes lie along its turned x faces'
     /// normal, the grasp frame takes that axis to x, and the retreat backs off along it.
     #[test]
@@ -617,6 +614,9 @@ mod tests {
         assert_eq!(square.grasp_axis(), Vector3::x());
     }
 
+    /// `thesis` episode 2 (seed 1): a 0.336 m long parcel at x = 0.189 m puts its +x face
+    /// 0.39 m from arm 2's base in x. No pitch reaches it with the tool in the base's plane (A4
+    /// folds to its limit); the tool turned toward the push does, with the wrist off the face.
     #[test]
     fn a_long_parcel_by_a_base_is_reached_with_the_tool_turned_toward_the_push() {
         let size = [0.336, 0.267, 0.302];
