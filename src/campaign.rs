@@ -72,6 +72,8 @@ pub struct Outcome {
     pub stop_joint: String,
     pub stop_phase: String,
     pub stop_time_s: f64,
+    /// How many times the controller set the parcel down and grasped it again.
+    pub regrasps: u32,
 }
 
 impl Outcome {
@@ -101,6 +103,7 @@ impl Outcome {
             stop_joint: String::new(),
             stop_phase: String::new(),
             stop_time_s: f64::NAN,
+            regrasps: 0,
         }
     }
 
@@ -131,6 +134,7 @@ impl Outcome {
             stop_joint: s.velocity_stop.as_ref().map_or(String::new(), |v| format!("arm{}.{}", v.arm, v.joint)),
             stop_phase: s.velocity_stop.as_ref().map_or(String::new(), |v| v.phase.clone()),
             stop_time_s: s.velocity_stop.as_ref().map_or(f64::NAN, |v| v.time_s),
+            regrasps: s.regrasps,
         }
     }
 }
@@ -165,7 +169,7 @@ pub enum Cell {
 }
 
 /// The columns of `episodes.csv` / `episodes.parquet`, in order.
-pub const COLUMNS: [(&str, Kind); 46] = [
+pub const COLUMNS: [(&str, Kind); 47] = [
     ("index", Kind::I64),
     ("mass_kg", Kind::F64),
     ("size_x_m", Kind::F64),
@@ -212,6 +216,7 @@ pub const COLUMNS: [(&str, Kind); 46] = [
     ("velocity_stop_joint", Kind::OptStr),
     ("velocity_stop_phase", Kind::OptStr),
     ("velocity_stop_time_s", Kind::F64),
+    ("regrasps", Kind::I64),
 ];
 
 fn timing_name(t: Timing) -> &'static str {
@@ -288,6 +293,7 @@ impl Row {
             OptStr((!o.stop_joint.is_empty()).then(|| o.stop_joint.clone())),
             OptStr((!o.stop_phase.is_empty()).then(|| o.stop_phase.clone())),
             F64(o.stop_time_s),
+            I64(i64::from(o.regrasps)),
         ]
     }
 
@@ -387,6 +393,7 @@ impl Row {
             stop_joint: f[43].to_string(),
             stop_phase: f[44].to_string(),
             stop_time_s: num(45)?,
+            regrasps: f[46].parse().ok()?,
         };
         Some(Row { index: f[0].parse().ok()?, draw, outcome })
     }

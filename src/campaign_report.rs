@@ -442,7 +442,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 17] = [
+pub const FIXES: [Fix; 18] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -632,6 +632,22 @@ pub const FIXES: [Fix; 17] = [
         ablation: "grasp_along_yaw = false",
         ablate: |p| p.grasp_along_yaw = false,
         test: "a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "regrasp",
+        class: "Parcels whose CoM moment the fingertips cannot hold",
+        mode: "velocity_limit",
+        cause: "A CoM far off the grasp axis across it, on a heavy parcel, has a moment about that axis beyond what torsional friction holds at any \
+                squeeze the arms can give (m g |dy| / μ_t: 490 of the 1028 `warehouse` failures needed 300 N or more); the parcel turned between \
+                the fingertips as the carry lifted it, the slip floor latched the squeeze, and the turning parcel spun a tool (A7)",
+        fix: "The carry starts with a slow 2 cm probe lift (`schedule.probe_height`, `probe_duration`, `probe_hold`): a parcel that turns past \
+              `schedule.regrasp_turn` (6°) pivots on its low edge instead of spinning the tools, and is set down, let go and grasped again shifted \
+              across the grasp axis toward the side it turned down to, by bisection over the believed CoM range (`schedule.com_range`: ±s_y/4, \
+              so s_y/8, then s_y/16); at most `schedule.max_regrasps` (2) times",
+        ablation: "schedule.max_regrasps = 0",
+        ablate: |p| p.schedule.max_regrasps = 0,
+        test: "a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass",
     },
     Fix {
         envelope: "warehouse",

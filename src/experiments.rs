@@ -801,15 +801,20 @@ pub struct Ablation {
     pub result: CellResult,
 }
 
-/// The changes behind each finding, one at a time: the torsional spin loop and the torsional
-/// friction for a centre of mass off the grasp axis (table 4.4), the slip loop for a heavy
+/// The changes behind each finding, one at a time: the torsional spin loop, the regrasp and the
+/// torsional friction for a centre of mass off the grasp axis (table 4.4), the slip loop for a heavy
 /// parcel (table 4.3 extended), the base spacing for a start off the centre plane (table 4.5).
 type Change = (&'static str, &'static str, Cell, fn(&mut Scenario));
 
 /// The cells and changes of [`run_ablations`].
-pub const ABLATIONS: [Change; 12] = [
+pub const ABLATIONS: [Change; 14] = [
     ("table-4.4", "default", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |_| {}),
     ("table-4.4", "spin loop off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.force_closure.spin_bandwidth = 0.0),
+    ("table-4.4", "regrasps off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| sc.controller.schedule.max_regrasps = 0),
+    ("table-4.4", "spin loop and regrasps off", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| {
+        sc.controller.force_closure.spin_bandwidth = 0.0;
+        sc.controller.schedule.max_regrasps = 0;
+    }),
     ("table-4.4", "torsional friction 0.01 m", cell(7.0, 0.3, [0.0, Q, 0.0], 0.0, 2.0, true), |sc| set_torsional_friction(sc, 0.01)),
     (
         "table-4.4",

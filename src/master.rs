@@ -189,6 +189,8 @@ pub struct Summary {
     pub max_slip_m: f64,
     /// Largest turn of the parcel about the grasp axis during the carry (rad).
     pub max_parcel_spin_rad: f64,
+    /// How many times the controller set the parcel down and grasped it again.
+    pub regrasps: u32,
     /// Largest internal (squeeze) force commanded (N).
     pub max_internal_force_n: f64,
     pub max_force_tracking_error_rel: f64,
@@ -302,12 +304,19 @@ pub struct Episode {
     pub summary: Summary,
 }
 
-/// How long past its planned end an episode runs on while the controller still carries,
-/// releases or retreats (s): the speed governor slows a carry, the set-down of a turned or
+/// How long past its planned end an episode runs on until the controller is done (s), besides
+/// what its regrasps add: the speed governor slows a carry, the set-down of a turned or
 /// sagging parcel lengthens the release (up to about 2 s), the retreat's re-timing lengthens a
 /// retreat. At 3 s, 18 of 2000 `warehouse-limits-report` episodes were cut off still
 /// retreating.
 pub const LATE_GRACE_S: f64 = 8.0;
+
+/// The most the controller's regrasps can add to the episode (s): each runs the carry back
+/// from its first few centimetres, lets go, and approaches and squeezes again.
+fn regrasp_allowance(c: &Params) -> f64 {
+    let s = &c.schedule;
+    f64::from(s.max_regrasps) * (1.0 + 2.0 * s.release_duration + s.approach_duration + s.squeeze_duration)
+}
 
 /// Run one episode of `scenario` against `plant` with `backend`.
 ///
@@ -325,14 +334,14 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
     // The controller slows its carry near a joint's speed limit and lengthens its retreat if the
     // release left a tool where the planned one would break a limit: up to `LATE_GRACE_S` more.
-    let late_steps = (LATE_GRACE_S / h).ceil() as usize;
+    let late_steps = ((LATE_GRACE_S + regrasp_allowance(&scenario.controller)) / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
     let limits = velocity_limits();
     let mut stop = None;
     for k in 0.. {
-        if k > steps && !(matches!(outputs.phase, Phase::Carry | Phase::Release | Phase::Retreat) && k <= steps + late_steps) {
+        if k > steps && !(!matches!(outputs.phase, Phase::Done | Phase::Failed) && k <= steps + late_steps) {
             break;
         }
         let sensors = plant.sense();
@@ -435,7 +444,10 @@ fn summarize(samples: &[Sample], scenario: &Scenario, planned: Option<&PlannedTi
     let released = planned.map_or(f64::INFINITY, |t| t.timeline.released());
     // Released at the place and clear: the first sample after the release with no contact force.
     let cycle_time = if verdicts.thesis.success {
-        samples.iter().find(|x| x.sensors.time >= released - 1e-9 && x.sensors.fingertip_normal_force.iter().all(|&f| f <= 0.0)).map(|x| x.sensors.time)
+        samples
+            .iter()
+            .find(|x| x.sensors.time >= released - 1e-9 && matches!(x.outputs.phase, Phase::Retreat | Phase::Done) && x.sensors.fingertip_normal_force.iter().all(|&f| f <= 0.0))
+            .map(|x| x.sensors.time)
     } else {
         None
     };
@@ -452,6 +464,7 @@ fn summarize(samples: &[Sample], scenario: &Scenario, planned: Option<&PlannedTi
         mass_estimate_kg: mass_estimate,
         max_slip_m: samples.iter().map(|s| s.outputs.slip).fold(0.0, f64::max),
         max_parcel_spin_rad: max_parcel_spin(&carry),
+        regrasps: samples.windows(2).filter(|w| w[1].outputs.phase == Phase::Regrasp && w[0].outputs.phase != Phase::Regrasp).count() as u32,
         max_internal_force_n: samples.iter().map(|s| s.outputs.force_internal).fold(0.0, f64::max),
         max_force_tracking_error_rel: force_error,
         max_joint_velocity_rad_s: max_v,

@@ -21,10 +21,12 @@ fn the_thesis_s_failing_8_kg_cell_succeeds_and_its_printed_eq34_needs_the_slip_l
     let by = |eq34| results.iter().find(|r| r.variant.eq34 == eq34).unwrap();
     assert!(by(Eq34Form::Physics).verdicts.thesis.success, "{:?}", by(Eq34Form::Physics).verdicts);
     // ×μ instead of ÷μ squeezes μ² = 0.64 times too little: the parcel slides as it lifts, and
-    // the slip loop raises the squeeze above what eq. 3.4 as printed asks for, which places it.
+    // the slip loop raises the squeeze above what eq. 3.4 as printed asks for, which places it
+    // (measured 115.1 N, 1.22× the printed 94.2 N, since the regrasp's probe lifts it slowly:
+    // more than 1.5× before).
     let printed = by(Eq34Form::Thesis);
     let eq34_printed = 1.5 * 8.0 * 9.81 * 0.8;
-    assert!(printed.verdicts.thesis.success && printed.max_internal_force_n > 1.5 * eq34_printed, "{printed:?}");
+    assert!(printed.verdicts.thesis.success && printed.max_internal_force_n > 1.15 * eq34_printed && printed.max_slip_m > 0.005, "{printed:?}");
     for f in ["cells.jsonl", "results.csv", "results.json", "table.md", "cells.png"] {
         assert!(out.join("t43").join(f).is_file(), "{f}");
     }
@@ -71,16 +73,17 @@ fn the_thesis_s_failing_com_and_start_cells_succeed() {
 
 #[test]
 fn ablations_show_each_mechanism_is_needed() {
-    // The counterfactuals behind the analysis, a reduced set: without the spin loop the 7 kg
-    // parcel with its CoM off the grasp axis turns by more than 20°; without the slip loop the
+    // The counterfactuals behind the analysis, a reduced set: without the spin loop and the
+    // regrasps the 7 kg parcel with its CoM off the grasp axis turns by more than 20°; without the slip loop the
     // 15 kg parcel slips (table 4.3 extended); with the bases at ±0.9 m, x = 0.2 m is refused.
     let out = temp_dir("ablations");
     let a = ex::run_ablations(&out).unwrap();
     let by = |table: &str, change: &str| &a.iter().find(|x| x.table == table && x.change == change).unwrap().result;
     // (The default 7 kg +y cell misses its target since issue 13's pitch choice, see the grid
     // test below; without the spin loop it turns further still.)
-    let (default, off) = (by("table-4.4", "default"), by("table-4.4", "spin loop off"));
-    assert!(off.max_parcel_spin_rad > 20f64.to_radians() && off.max_parcel_spin_rad > default.max_parcel_spin_rad);
+    // Without the spin loop a regrasp nearer the CoM still holds it: only with both off it turns.
+    let (default, off) = (by("table-4.4", "default"), by("table-4.4", "spin loop and regrasps off"));
+    assert!(off.max_parcel_spin_rad > 20f64.to_radians() && off.max_parcel_spin_rad > default.max_parcel_spin_rad, "{off:?}");
     // The 15 kg parcel (11 kg before issue 13's timing chose a steeper tool pitch, at which an
     // 11 kg parcel no longer slides) slips out without the slip loop and is placed with it.
     let (default, off) = (by("table-4.3-extended", "default"), by("table-4.3-extended", "slip loop off"));

@@ -294,7 +294,7 @@ fn a_varying_communication_step_gives_what_the_native_controller_gives() {
     let h = |k: usize| H * (0.5 + 0.25 * (k % 5) as f64);
     let ports = CarryPorts::new();
     let (_fmu, mut i) = initialized_for_the_carry("variable-step");
-    let steps = 1900; // 8 s
+    let steps = 2200; // 9 s
     let (_, through_fmu) = ports.drive(&mut i, 0.0, 0, steps, h);
 
     let params = carry_inputs::params();

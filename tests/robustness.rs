@@ -412,3 +412,14 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let s = run_scenario(&envelope.scenario(&draw)).expect("runs").summary;
     assert_eq!(s.failure.as_deref(), Some("missed_target"), "{:?}", s.failure_detail);
 }
+
+/// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
+/// fingertips as the carry lifts it: torsional friction does not hold m g |dy| (episode 7:
+/// 5.8 kg; 14: 7.2 kg, 224 and 382 N of squeeze at the world's μ_t), and the turning parcel
+/// spun a tool (A7 in the carry). The carry now starts with a slow probe lift; a parcel that
+/// turns in it is set down and grasped again shifted toward the side it turned down to
+/// (`schedule.max_regrasps`).
+#[test]
+fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() {
+    warehouse_saved(&[(7, 5.848), (14, 7.178)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
+}

@@ -45,7 +45,7 @@ fn the_default_parcel_succeeds_at_the_thesis_duration_inside_the_velocity_limits
 }
 
 #[test]
-fn fastest_picks_the_default_parcel_in_about_four_seconds_inside_every_limit() {
+fn fastest_picks_the_default_parcel_in_about_five_seconds_inside_every_limit() {
     let e = run(&scenario(0.2, 2.0, TimingMode::Fastest));
     let s = &e.summary;
     assert!(s.success && s.velocity_stop.is_none(), "{s:#?}");
@@ -54,9 +54,10 @@ fn fastest_picks_the_default_parcel_in_about_four_seconds_inside_every_limit() {
     // the release (`hybrid.unilateral_force = false`), 4.008 s since the retreat clears them;
     // 4.087 s with the carry timed for 85 % of the datasheet speeds instead of 92 %
     // (`limits.fastest_carry_velocity_fraction`), which took the `fastest` carries that stop at
-    // a velocity limit from 19.5 % of 200 `thesis` parcels to 5 %.
-    assert!(cycle <= 4.09, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
-    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 4.09);
+    // a velocity limit from 19.5 % of 200 `thesis` parcels to 5 %; 5.187 s with the regrasp's
+    // probe lift (1.1 s) at the carry's start.
+    assert!(cycle <= 5.19, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
+    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 5.19);
     assert!(velocity_ratio(&e) < 1.0 && !s.torque_limit_exceeded, "{:?} {:?}", s.max_joint_velocity_rad_s, s.max_joint_torque_nm);
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "{:?}", s.torque_saturated_s);
     let tau = torque_limits();
@@ -96,7 +97,8 @@ fn a_feasible_request_is_kept_as_asked() {
     assert_eq!(s.phase_durations_s[0], sc.controller.schedule.pregrasp_duration);
     let requested: f64 = {
         let d = &sc.controller.schedule;
-        d.pregrasp_duration + d.approach_duration + d.squeeze_duration + 4.0 + d.release_duration + d.retreat_duration + sc.settle_time
+        let probe = d.probe_duration + d.probe_hold;
+        d.pregrasp_duration + d.approach_duration + d.squeeze_duration + probe + 4.0 + d.release_duration + d.retreat_duration + sc.settle_time
     };
     assert_eq!(sc.duration(), requested);
 }

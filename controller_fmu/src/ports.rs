@@ -181,7 +181,7 @@ pub static PORTS: &[Port] = &[
         causality: Causality::Output,
         variability: Variability::Discrete,
         unit: None,
-        description: "Phase: 0 pre_grasp, 1 approach, 2 squeeze, 3 carry, 4 release, 5 retreat, 6 done, 7 failed",
+        description: "Phase: 0 pre_grasp, 1 approach, 2 squeeze, 3 carry, 4 release, 5 retreat, 6 done, 7 failed, 8 regrasp",
         access: Access::Integer {
             get: |d, _| i32::from(d.outputs.phase.code()),
             set: Some(|d, _, v| match usize::try_from(v).ok().and_then(|i| Phase::ALL.get(i)) {
@@ -192,7 +192,7 @@ pub static PORTS: &[Port] = &[
                 None => false,
             }),
             min: 0,
-            max: 7,
+            max: 8,
         },
     },
     Port {
@@ -307,6 +307,14 @@ pub static PORTS: &[Port] = &[
     boolean!(param "schedule.retime_retreat", SCALAR, "Time the retreat again from where the release left the tools, lengthened if the planned one would break a bound", |d, _| d.params.schedule.retime_retreat),
     real!(param "schedule.set_down_speed", SCALAR, Some("m/s"), "Peak speed of the release's lowering onto the floor (the release lengthened where it must; the carry then ends with a turned parcel's corner above the floor); 0: off", |d, _| d.params.schedule.set_down_speed),
     boolean!(param "schedule.aim_set_down", SCALAR, "Lower a turned parcel short of the place along y by how far its centre moves as it levels on its low edge", |d, _| d.params.schedule.aim_set_down),
+    enum_param!("schedule.max_regrasps", "How many times a parcel that turns at lift-off is set down and grasped again, shifted toward the side it turned down to",
+        |d| d.params.schedule.max_regrasps, [0u32, 1, 2, 3]),
+    real!(param "schedule.regrasp_turn", SCALAR, Some("rad"), "The turn about the grasp axis since lift-off that starts a regrasp", |d, _| d.params.schedule.regrasp_turn),
+    real!(param "schedule.regrasp_window", SCALAR, Some("m"), "A turn starts a regrasp only while the carry has lifted the parcel less than this", |d, _| d.params.schedule.regrasp_window),
+    real!(param "schedule.com_range", SCALAR, None, "How far across the grasp axis the centre of mass may lie from the parcel's centre, as a fraction of that side (the regrasps bisect it)", |d, _| d.params.schedule.com_range),
+    real!(param "schedule.probe_height", SCALAR, Some("m"), "With regrasps, the carry starts by lifting the parcel this much, slowly, to see whether it turns", |d, _| d.params.schedule.probe_height),
+    real!(param "schedule.probe_duration", SCALAR, Some("s"), "How long the probe's lift takes", |d, _| d.params.schedule.probe_duration),
+    real!(param "schedule.probe_hold", SCALAR, Some("s"), "How long the probe holds the parcel up before the carry's path starts", |d, _| d.params.schedule.probe_hold),
     boolean!(param "schedule.set_down_sag", SCALAR, "End the carry higher by how far the parcel hangs below its reference, so that it reaches the floor only in the set-down", |d, _| d.params.schedule.set_down_sag),
     real!(param "failure.max_slip", SCALAR, Some("m"), "Largest allowed slip of the parcel relative to the fingertips", |d, _| d.params.failure.max_slip),
     real!(param "failure.drop_distance", SCALAR, Some("m"), "The parcel counts as dropped this far below its reference", |d, _| d.params.failure.drop_distance),

@@ -66,6 +66,10 @@ struct Sweep {
 }
 
 fn sweep_to_done(params: Params, turning: bool) -> Sweep {
+    sweep_for(params, turning, carry_inputs::DURATION)
+}
+
+fn sweep_for(params: Params, turning: bool, duration: f64) -> Sweep {
     let mut controller = Controller::new(params).expect("valid parameters");
     let pregrasp = [controller.pregrasp_configuration(0), controller.pregrasp_configuration(1)];
     let h = params.control_step;
@@ -74,7 +78,7 @@ fn sweep_to_done(params: Params, turning: bool) -> Sweep {
     let mut carry_squeeze = Vec::with_capacity(1024);
     let mut max_slip = 0.0f64;
     let mut allocations_in_step = 0;
-    for k in 0..(carry_inputs::DURATION / h) as usize {
+    for k in 0..(duration / h) as usize {
         let t = k as f64 * h;
         let inputs = carry_inputs::inputs(&pregrasp, params.trajectory.pick, t, outputs.phase, outputs.parcel_desired, turning);
         let before = allocations();
@@ -107,4 +111,17 @@ fn step_does_not_allocate_through_a_whole_successful_episode_with_spin_and_slip(
         assert_eq!(s.carry_squeeze.len(), level.carry_squeeze.len());
         assert!(s.carry_squeeze != level.carry_squeeze, "{chain:?}: the turn did not change the squeeze");
     }
+}
+
+/// The regrasps' code paths too: with a turn threshold below the synthetic parcel's 0.1 rad
+/// turn, both regrasps run, then the third carry goes on to the end.
+#[test]
+fn step_does_not_allocate_through_two_regrasps() {
+    let mut params = carry_inputs::params();
+    params.schedule.regrasp_turn = 0.03;
+    let s = sweep_for(params, true, 20.0);
+    assert_eq!(s.allocations, 0, "{} allocations in step", s.allocations);
+    let grasp = [Phase::Approach, Phase::Squeeze, Phase::Carry];
+    let expected: Vec<Phase> = [&[Phase::PreGrasp][..], &grasp, &[Phase::Regrasp], &grasp, &[Phase::Regrasp], &grasp, &[Phase::Release, Phase::Retreat, Phase::Done]].concat();
+    assert_eq!(s.phases, expected);
 }

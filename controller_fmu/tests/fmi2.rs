@@ -280,7 +280,7 @@ fn the_model_description_lists_every_port_once() {
     let by_causality = |c| variables().iter().filter(|v| v.causality() == c).count();
     assert_eq!(
         (by_causality(Causality::Input), by_causality(Causality::Output), by_causality(Causality::Parameter)),
-        (37, 89, 125)
+        (37, 89, 132)
     );
 }
 
@@ -330,13 +330,15 @@ fn every_params_field_is_a_parameter_wired_to_it() {
             }
             Access::Integer { get, set, max, .. } => {
                 let before = serde_json::to_value(d.params).unwrap();
-                assert_eq!(get(&d, v.index), 0, "{}: the default is code 0", v.name);
-                assert!(set.unwrap()(&mut d, v.index, max));
+                let default = get(&d, v.index);
+                assert!((0..=max).contains(&default), "{}: the default's code {default} is in range", v.name);
+                let other = if default == max { 0 } else { max };
+                assert!(set.unwrap()(&mut d, v.index, other));
                 leaves("", &serde_json::to_value(d.params).unwrap(), &mut fields);
                 let mut old = BTreeMap::new();
                 leaves("", &before, &mut old);
                 assert_ne!(fields[&v.name], old[&v.name], "{}", v.name);
-                assert_eq!(get(&d, v.index), max);
+                assert_eq!(get(&d, v.index), other);
             }
         }
     }

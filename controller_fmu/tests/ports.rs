@@ -123,7 +123,8 @@ fn setting_every_output_variable_rebuilds_the_outputs() {
     assert_eq!(dst.outputs, src.outputs);
     let phase = variable_named("phase").unwrap();
     let Access::Integer { set: Some(set_phase), .. } = phase.port.access else { panic!() };
-    assert!(!set_phase(&mut dst, 0, 8), "phase 8 does not exist");
+    assert!(set_phase(&mut dst, 0, 8) && dst.outputs.phase == Phase::Regrasp);
+    assert!(!set_phase(&mut dst, 0, 9), "phase 9 does not exist");
     let failure = variable_named("failure_code").unwrap();
     let Access::Integer { set: Some(set_failure), .. } = failure.port.access else { panic!() };
     assert!(set_failure(&mut dst, 0, 0));

@@ -22,11 +22,11 @@ use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
 use super::params::{ParamError, Params};
 use super::plan::Plan;
-use super::reference::{ArmSegment, Contact, PhaseTime, arm_target, parcel_reference};
+use super::reference::{ArmSegment, Contact, PhaseTime, SET_DOWN_MARGIN, arm_target, brake_time, parcel_reference, regrasp_reference};
 use super::serde_matrix;
 use super::joint_space::computed_torque;
 use super::observer::ParcelObserver;
-use super::supervisor::{Failure, Phase, SupervisorState, Timeline, carry_failure, place_failure};
+use super::supervisor::{Failure, Phase, RegraspState, SupervisorState, Timeline, carry_failure, place_failure, regrasp_shift};
 use super::timing::JointMove;
 use crate::model::ModelState;
 
@@ -50,7 +50,12 @@ pub struct State {
     pub joint_move: JointMove,
     /// The phases' start times, fixed at the first step.
     pub timeline: Timeline,
+    pub regrasp: RegraspState,
 }
+
+/// The peak rate at which the approach after a regrasp turns a tool back (rad/s): a third of
+/// A7's datasheet speed, the wrist's fastest joint and the one that turns it.
+pub const REGRASP_TURN_RATE: f64 = 0.8;
 
 /// Control steps between two computations of σ_min (10 Hz at the default 240 Hz).
 pub const SIGMA_MIN_PERIOD: u32 = 24;
@@ -184,8 +189,9 @@ impl Controller {
         let tips = models.map(|m| crate::model::se3::translation(m.kinematics().pose_world()));
 
         // Perception: the parcel's pose from the sensor, followed with the fingertips while held.
-        let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Release);
+        let held_now = matches!(s.supervisor.phase, Phase::Carry | Phase::Regrasp | Phase::Release);
         let observed = s.observer.observe(&p.perception, inputs, models.map(|m| m.kinematics().pose_world()), held_now, h);
+        let sensed = inputs;
         let inputs = &observed;
 
         // Supervisor: the schedule's phase; a new phase starts each arm's segment where it is.
@@ -194,13 +200,28 @@ impl Controller {
         let (scheduled, since) = timeline.phase_at(t);
         if let Some(next) = s.supervisor.phase_change(scheduled) {
             s.sigma_min.countdown = 0;
+            if next == Phase::Carry && s.regrasp.count > 0 {
+                // The carry's path starts where the squeeze left the parcel: the approach and the
+                // squeeze move it from where the regrasp's set-down did.
+                s.regrasp.moved = plan.moved_from_pick(&inputs.parcel_position);
+            }
             for (arm, model) in models.iter().enumerate() {
-                // From carry to release the target goes on where it was: the integral that
-                // holds the parcel's weight and moment stays, or its loss kicks the wrists.
-                if next != Phase::Release {
+                // From carry to release (or regrasp) the target goes on where it was: the integral
+                // that holds the parcel's weight and moment stays, or its loss kicks the wrists.
+                if !matches!(next, Phase::Release | Phase::Regrasp) {
                     s.hybrid[arm].reset();
                 }
-                s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world(), inputs.parcel_position[2]);
+                s.segments[arm].enter(plan, arm, next, model.kinematics().pose_world(), inputs.parcel_position[2], &s.regrasp.moved);
+            }
+            if next == Phase::Approach && s.regrasp.count > 0 {
+                // Grasp the parcel again where it lies, shifted toward its centre of mass.
+                let moved = Vector3::from(plan.moved_from_pick(&inputs.parcel_position));
+                for segment in &mut s.segments {
+                    segment.pick_moved = moved + super::grip::across(&plan.grasp_axis()) * s.regrasp.shift;
+                }
+                // The tools left the parcel turned with it: as slowly as the turn back needs.
+                let turn = (0..2).map(|arm| plan.approach_turn(arm, models[arm].kinematics().pose_world(), &s.segments[arm].pick_moved)).fold(0.0, f64::max);
+                s.timeline.lengthen(Phase::Approach, 1.875 * turn / REGRASP_TURN_RATE);
             }
             if next == Phase::Carry {
                 s.grip = GripState::at_lift_off(inputs, &tips, &plan.grasp_axis());
@@ -225,7 +246,8 @@ impl Controller {
         let carrying = phase == Phase::Carry;
         // The carry's reference at the clock's time; the governor then sets the clock's rate from
         // the joints' speeds and moves the phases after the carry by what it lost.
-        let carry_time = t - s.timeline.start(Phase::Carry) - s.carry_clock.lag;
+        // Negative in the carry's probe, before its path starts.
+        let carry_time = t - s.timeline.start(Phase::Carry) - s.carry_clock.lag - plan.probe_time();
         if carrying && s.supervisor.failure.is_none() {
             let ratio = plan.speed_ratio(&qd);
             let advanced = s.carry_clock.advance(ratio, p.limits.carry_governor_onset, h);
@@ -234,11 +256,15 @@ impl Controller {
         let timeline = s.timeline;
         // The share of the parcel the fingertips carry: whole in the carry, ramped down over the
         // release as the floor takes it.
-        let held_share = if matches!(phase, Phase::Carry | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
+        let held_share = if matches!(phase, Phase::Carry | Phase::Regrasp | Phase::Release) { squeeze_ramp(phase, since, timeline.duration(phase)) } else { 0.0 };
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
         let axis = plan.grasp_axis();
-        let reference = parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.grip.set_down_offset(p.schedule.aim_set_down, &axis));
+        let set_down = s.grip.set_down_offset(p.schedule.aim_set_down, &axis);
+        let reference = match phase {
+            Phase::Regrasp => regrasp_reference(plan, &s.regrasp, since, &s.regrasp.moved, &set_down),
+            _ => parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.regrasp.moved, &set_down),
+        };
         let m_hat = s.estimator.mass_estimate();
         let adaptive = p.estimator.adaptive;
         let mass = squeeze_mass(p.squeeze_mass, p.squeeze_mass_kg, p.squeeze_margin, carrying, m_hat);
@@ -264,17 +290,22 @@ impl Controller {
         // Grip: the spin and slip loops while the parcel is held.
         let f_eq34 = required_internal_force(&p.force_closure, mass, plan.in_grasp_frame(&reference.acceleration));
         let holding = carrying && s.supervisor.failure.is_none();
+        // A regrasp keeps the loops while it lowers the parcel: it is still turning.
+        let gripping = holding || (phase == Phase::Regrasp && since < 0.5 * timeline.duration(phase));
         let last_spin_moment = s.grip.moment;
-        let slip = if holding { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
+        let slip = if gripping { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, &axis, h);
         }
-        let spin_moment = if holding {
+        let spin_moment = if gripping {
             s.grip.update(&held, inputs, slip, f_eq34, h)
         } else if phase == Phase::Release {
             s.grip.moment * held_share
+        } else if phase == Phase::Regrasp {
+            // The floor holds the set-down parcel: the moment goes before the squeeze that holds it.
+            s.grip.moment * held_share.powi(3)
         } else {
             0.0
         };
@@ -308,6 +339,25 @@ impl Controller {
             mass_samples = s.estimator.update(&ctx, evals, inputs, last_spin_moment, h);
             if let Some(why) = carry_failure(&p.failure, inputs.parcel_position[2], reference.position[2], slip) {
                 s.supervisor.fail(why);
+            }
+            // A parcel turning at lift-off is set down and grasped again nearer its centre of mass.
+            let lift = reference.position[2] - p.trajectory.pick[2];
+            // The sample as it came: the observer's turn follows it over 0.2 s, by when the carry
+            // has lifted the parcel past the window.
+            let turn = super::grip::spin_about(&s.grip.reference, &sensed.parcel_quat, &axis);
+            if s.supervisor.failure.is_none()
+                && let Some(shift) = regrasp_shift(&p.schedule, &s.regrasp, turn, lift, p.parcel_size[1])
+            {
+                // Down by the lift the braked carry reaches, less the parcel's sag below its
+                // reference, plus the set-down's margin; as slowly as the release sets down.
+                let rate = s.carry_clock.rate;
+                let stopped = plan.carry_reference_moved(carry_time + 0.5 * rate * brake_time(rate), &s.regrasp.moved, &set_down);
+                let depth = (stopped.position[2] - reference.position[2]) + (inputs.parcel_position[2] - p.trajectory.pick[2]).max(0.0) + SET_DOWN_MARGIN;
+                let slow = if p.schedule.set_down_speed > 0.0 { 1.875 * depth / p.schedule.set_down_speed } else { 0.0 };
+                let lower_time = plan.durations[4].max(slow);
+                s.regrasp = RegraspState { count: s.regrasp.count + 1, shift, carry_time, carry_rate: rate, depth, lower_time, ..s.regrasp };
+                s.timeline.regrasp_from(t, s.regrasp.duration(), &plan.timeline(&s.joint_move));
+                s.carry_clock = CarryClock::default();
             }
         }
 

@@ -262,12 +262,12 @@ pub fn squeeze_mass(choice: SqueezeMass, fixed: f64, margin: f64, carrying: bool
 /// from pulling (eqs. 3.7–3.8).
 pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     let internal = match d.phase {
-        Phase::Carry | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
+        Phase::Carry | Phase::Regrasp | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
         _ => d.eq34,
     };
     // Both tools are force-controlled along x: without the loop the pair drifts together.
     let x_loop = match d.phase {
-        Phase::Carry => true,
+        Phase::Carry | Phase::Regrasp => true,
         Phase::Release => p.release_x_loop,
         _ => false,
     };
@@ -284,10 +284,13 @@ pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
 /// squeeze's first half, whole through the carry, ramped down over the release. Through the
 /// release it is also the share of the parcel's weight and turning moment the fingertips still
 /// carry, so the payload model and the spin moment follow it down instead of dropping at once.
+/// A regrasp holds it while it lowers the parcel, over its first half, and ramps it down over
+/// the second.
 pub fn squeeze_ramp(phase: Phase, since: f64, duration: f64) -> f64 {
     match phase {
         Phase::Squeeze => smooth_ramp(since / (0.5 * duration)),
         Phase::Carry => 1.0,
+        Phase::Regrasp => 1.0 - smooth_ramp((since - 0.5 * duration) / (0.5 * duration)),
         Phase::Release => 1.0 - smooth_ramp(since / duration),
         _ => 0.0,
     }

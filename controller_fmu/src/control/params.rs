@@ -187,6 +187,13 @@ impl Params {
             ("schedule.clearance", &[s.clearance], Bound::Positive),
             ("schedule.contact_gap", &[s.contact_gap], Bound::NonNegative),
             ("schedule.set_down_speed", &[s.set_down_speed], Bound::NonNegative),
+            ("schedule.max_regrasps", &[f64::from(s.max_regrasps)], Bound::AtMostThree),
+            ("schedule.regrasp_turn", &[s.regrasp_turn], Bound::NonNegative),
+            ("schedule.regrasp_window", &[s.regrasp_window], Bound::NonNegative),
+            ("schedule.com_range", &[s.com_range], Bound::AtMostHalf),
+            ("schedule.probe_height", &[s.probe_height], Bound::NonNegative),
+            ("schedule.probe_duration", &[s.probe_duration], Bound::Positive),
+            ("schedule.probe_hold", &[s.probe_hold], Bound::NonNegative),
             ("failure.max_slip", &[self.failure.max_slip], Bound::Positive),
             ("failure.drop_distance", &[self.failure.drop_distance], Bound::Positive),
             ("failure.place_tolerance", &[self.failure.place_tolerance], Bound::Positive),
@@ -228,6 +235,8 @@ enum Bound {
     UnitInterval,
     UnitIntervalOpen,
     QuarterTurn,
+    AtMostThree,
+    AtMostHalf,
 }
 
 impl Bound {
@@ -241,6 +250,8 @@ impl Bound {
                 Bound::UnitInterval => (0.0..=1.0).contains(&v),
                 Bound::UnitIntervalOpen => v > 0.0 && v <= 1.0,
                 Bound::QuarterTurn => v.abs() <= std::f64::consts::FRAC_PI_4,
+                Bound::AtMostThree => (0.0..=3.0).contains(&v),
+                Bound::AtMostHalf => (0.0..=0.5).contains(&v),
             }
     }
 
@@ -253,6 +264,8 @@ impl Bound {
             Bound::UnitInterval => "must be in [0, 1]",
             Bound::UnitIntervalOpen => "must be in (0, 1]",
             Bound::QuarterTurn => "must be finite and within ±π/4",
+            Bound::AtMostThree => "must be 0, 1, 2 or 3",
+            Bound::AtMostHalf => "must be in [0, 0.5]: a centre of mass inside the parcel",
         }
     }
 }

@@ -13,7 +13,7 @@ use super::timing::{
     joint_segment, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
     time_optimal_profile,
 };
-use super::trajectory::{ParcelReference, TrajectoryParams, move_path_end, quintic_time_scaling};
+use super::trajectory::{ParcelReference, TrajectoryParams, move_path_end, move_path_start, quintic_time_scaling};
 use crate::model::{Arm, ChainMode, IkOptions, LOCKED_A3_DOFS, se3};
 
 /// Points along the carry at which the reach is checked.
@@ -344,11 +344,31 @@ impl Plan {
         JointMove { first, second: Some(second), duration: first.duration + second.duration }
     }
 
-    /// The episode's phases with the joint-space move `joint_move`.
+    /// The episode's phases with the joint-space move `joint_move`; the carry starts with the
+    /// probe.
     pub fn timeline(&self, joint_move: &JointMove) -> Timeline {
         let mut d = self.durations;
         d[0] = joint_move.duration;
+        d[3] += self.probe_time();
         Timeline::from_durations(&d)
+    }
+
+    /// How long the carry's probe lifts and holds the parcel before its path starts (s; 0
+    /// without regrasps or probe).
+    pub fn probe_time(&self) -> f64 {
+        let s = &self.params.schedule;
+        if s.max_regrasps > 0 && s.probe_height > 0.0 { s.probe_duration + s.probe_hold } else { 0.0 }
+    }
+
+    /// The probe's lift `(z, ż, z̈)` at carry time `t` (m; negative `t` before the path starts):
+    /// a quintic up to `probe_height`, held from there on.
+    fn probe_lift(&self, t: f64) -> (f64, f64, f64) {
+        if self.probe_time() == 0.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let s = &self.params.schedule;
+        let (u, du, ddu) = quintic_time_scaling(t + self.probe_time(), s.probe_duration);
+        (s.probe_height * u, s.probe_height * du, s.probe_height * ddu)
     }
 
     /// `(s, ṡ, s̈)` of the carry's path at `t` into the carry.
@@ -359,10 +379,17 @@ impl Plan {
         }
     }
 
-    /// [`Plan::carry_reference`] with the path's end moved by `offset` (m), see [`move_path_end`].
-    pub fn carry_reference_moved(&self, t: f64, offset: &[f64; 3]) -> ParcelReference {
+    /// [`Plan::carry_reference`] at carry time `t` (negative in the probe) with the path's start
+    /// moved by `start` and raised by the probe, and its end moved by `end` (m), see
+    /// [`move_path_start`] and [`move_path_end`].
+    pub fn carry_reference_moved(&self, t: f64, start: &[f64; 3], end: &[f64; 3]) -> ParcelReference {
         let (s, ds, dds) = self.carry_scaling(t);
-        move_path_end(self.carry_reference(t), s, ds, dds, offset)
+        let (lift, lift_rate, lift_acceleration) = self.probe_lift(t);
+        let mut r = move_path_end(move_path_start(self.carry_reference(t), s, ds, dds, &[start[0], start[1], start[2] + lift]), s, ds, dds, end);
+        // In the probe the path has not started (s = 0): the lift's own rates.
+        r.velocity[2] += lift_rate;
+        r.acceleration[2] += lift_acceleration;
+        r
     }
 
     /// The fastest joint of both arms at joint speeds `qd`, as a fraction of its datasheet speed.
@@ -424,6 +451,19 @@ impl Plan {
         let half = 0.5 * self.params.parcel_size[0] + self.params.fingertip_radius + gap;
         let p = Vector3::from(parcel) - self.push[arm] * half;
         se3::transform(&self.tool_rotation(arm, &p, aim), &p)
+    }
+
+    /// The angle (rad) by which `arm`'s approach turns its tool from `pose` to the pose short of
+    /// contact with the parcel at the pick moved by `moved` (m).
+    pub fn approach_turn(&self, arm: usize, pose: &Matrix4<f64>, moved: &Vector3<f64>) -> f64 {
+        let goal = self.fingertip_target(arm, (Vector3::from(self.params.trajectory.pick) + moved).into(), self.params.schedule.contact_gap, self.tool_aim[arm]);
+        se3::log_so3(&(se3::rotation(pose).transpose() * se3::rotation(&goal))).norm()
+    }
+
+    /// How far the parcel measured at `position` lies from the pick, horizontally (m).
+    pub fn moved_from_pick(&self, position: &[f64; 3]) -> [f64; 3] {
+        let pick = &self.params.trajectory.pick;
+        [position[0] - pick[0], position[1] - pick[1], 0.0]
     }
 
     /// The fingertip centre of `arm` in contact with the parcel at the pick position.

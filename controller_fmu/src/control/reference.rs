@@ -4,26 +4,57 @@
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use super::governor::CarryClock;
+use super::governor::{CLOCK_SLEW, CarryClock};
 use super::hybrid::HybridTarget;
 use super::plan::Plan;
 use super::serde_matrix;
-use super::supervisor::Phase;
+use super::supervisor::{Phase, RegraspState};
 use super::trajectory::{ParcelReference, quintic_time_scaling};
 use crate::model::se3;
 
 /// The desired parcel position, velocity and acceleration in `phase`: in the carry the path's
-/// timed scaling at `carry_time` on the governor's `clock`, its end moved by `set_down` (m);
+/// timed scaling at `carry_time` on the governor's `clock`, its start moved by `start` (where a
+/// regrasp left the parcel) and its end by `set_down` (m);
 /// the place, so moved, at the release (which lowers from there) and at rest after it; the
 /// pick before the carry.
-pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &CarryClock, set_down: &[f64; 3]) -> ParcelReference {
+pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &CarryClock, start: &[f64; 3], set_down: &[f64; 3]) -> ParcelReference {
     let traj = &plan.params.trajectory;
     match phase {
-        Phase::Carry => clock.scale(plan.carry_reference_moved(carry_time, set_down)),
+        Phase::Carry => clock.scale(plan.carry_reference_moved(carry_time, start, set_down)),
         Phase::Release => ParcelReference { position: [0, 1, 2].map(|k| traj.place[k] + set_down[k]), ..Default::default() },
         Phase::Retreat | Phase::Done => ParcelReference { position: traj.place, ..Default::default() },
         _ => ParcelReference { position: traj.pick, ..Default::default() },
     }
+}
+
+/// The parcel's reference over a regrasp, `since` s into it: the carry's clock, left at carry
+/// time `r.carry_time` and rate `r.carry_rate`, brakes at the governor's [`CLOCK_SLEW`] to a stop;
+/// from there the parcel is lowered straight down by `r.depth` over `r.lower_time` (a quintic),
+/// as the release sets a parcel down, and held there. `start` and `set_down` as for the carry.
+pub fn regrasp_reference(plan: &Plan, r: &RegraspState, since: f64, start: &[f64; 3], set_down: &[f64; 3]) -> ParcelReference {
+    let (c, dc, ddc) = braked_clock(r.carry_time, r.carry_rate, since);
+    let path = plan.carry_reference_moved(c, start, set_down);
+    let (v, a) = (Vector3::from(path.velocity), Vector3::from(path.acceleration));
+    let (s, ds, dds) = quintic_time_scaling(since - brake_time(r.carry_rate), r.lower_time);
+    let down = Vector3::z() * -r.depth;
+    ParcelReference {
+        position: (Vector3::from(path.position) + down * s).into(),
+        velocity: (v * dc + down * ds).into(),
+        acceleration: (a * dc * dc + v * ddc + down * dds).into(),
+    }
+}
+
+/// How long the carry's clock takes to stop from `rate` at the governor's [`CLOCK_SLEW`] (s).
+pub fn brake_time(rate: f64) -> f64 {
+    rate / CLOCK_SLEW
+}
+
+/// The carry's time `(c, ċ, c̈)` at `t` after it was left at `c0` moving at `rate`: braking at
+/// [`CLOCK_SLEW`], then stopped.
+fn braked_clock(c0: f64, rate: f64, t: f64) -> (f64, f64, f64) {
+    let t = t.clamp(0.0, brake_time(rate));
+    let decelerating = if t < brake_time(rate) { -CLOCK_SLEW } else { 0.0 };
+    (c0 + rate * t - 0.5 * CLOCK_SLEW * t * t, rate - CLOCK_SLEW * t, decelerating)
 }
 
 /// One arm's task-space segment: where it started, and from lift-off on, where the fingertip
@@ -43,6 +74,10 @@ pub struct ArmSegment {
     /// How far the fingertips lower the parcel over the release's first half (m), see
     /// [`set_down_depth`].
     pub set_down: f64,
+    /// How far the approach moves the grasp from the pick (m): after a regrasp, to where its
+    /// set-down left the parcel and across the grasp axis toward the centre of mass.
+    #[serde(with = "serde_matrix")]
+    pub pick_moved: Vector3<f64>,
 }
 
 /// Below its believed rest height a released parcel is pressed by this much (m), so that the
@@ -58,17 +93,18 @@ pub fn set_down_depth(parcel_z: f64, rest_z: f64) -> f64 {
 }
 
 impl ArmSegment {
-    /// Start phase `next` with the fingertip at `pose` and the parcel measured at height
-    /// `parcel_z`.
-    pub fn enter(&mut self, plan: &Plan, arm: usize, next: Phase, pose: &Matrix4<f64>, parcel_z: f64) {
+    /// Start phase `next` with the fingertip at `pose`, the parcel measured at height `parcel_z`
+    /// and the carry's path starting `start` (m) from the pick.
+    pub fn enter(&mut self, plan: &Plan, arm: usize, next: Phase, pose: &Matrix4<f64>, parcel_z: f64, start: &[f64; 3]) {
         self.start = *pose;
         if next == Phase::Release {
             self.set_down = set_down_depth(parcel_z, plan.params.trajectory.place[2]);
         }
         if next == Phase::Carry {
             let nominal = plan.nominal_grasp_position(arm);
-            self.carry_offset = se3::translation(pose) - nominal;
-            self.carry_rotation = plan.tool_rotation(arm, &nominal, plan.tool_aim[arm]);
+            self.carry_offset = se3::translation(pose) - nominal - Vector3::from(*start);
+            // Where the approach put the tool: a regrasp's grasp is turned with its place.
+            self.carry_rotation = plan.tool_rotation(arm, &(nominal + self.pick_moved), plan.tool_aim[arm]);
         }
     }
 }
@@ -101,16 +137,16 @@ pub struct PhaseTime {
 pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, reference: &ParcelReference, contact: &Contact, pose: &Matrix4<f64>) -> Option<HybridTarget> {
     let PhaseTime { phase, since, duration } = at;
     let p = &plan.params;
-    let (sched, traj) = (&p.schedule, &p.trajectory);
+    let sched = &p.schedule;
     let aim = plan.tool_aim[arm];
     // Away from the placed parcel, translation only: the tool keeps its orientation.
     let retreat = |duration: f64| Some(straight_line_target(&segment.start, &plan.retreat_goal(arm, &segment.start), since, duration));
     match phase {
         Phase::PreGrasp => None,
-        Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, traj.pick, sched.contact_gap, aim), since, duration)),
+        Phase::Approach => Some(straight_line_target(&segment.start, &plan.fingertip_target(arm, (Vector3::from(p.trajectory.pick) + segment.pick_moved).into(), sched.contact_gap, aim), since, duration)),
         Phase::Retreat => retreat(duration),
         Phase::Done => retreat(0.0),
-        Phase::Squeeze | Phase::Carry | Phase::Release | Phase::Failed => {
+        Phase::Squeeze | Phase::Carry | Phase::Regrasp | Phase::Release | Phase::Failed => {
             let push = plan.push[arm];
             let axis = plan.grasp_axis();
             // The nominal fingertip centre: the parcel reference, offset to its face.
@@ -119,7 +155,8 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             // across it (small angle).
             let tilt = super::grip::across(&axis).cross(&(-push * half)) * contact.grasp_tilt;
             let (mut position, mut velocity, mut acceleration) = match phase {
-                Phase::Carry => (
+                // The regrasp runs the carry back onto the floor and lets go there.
+                Phase::Carry | Phase::Regrasp => (
                     Vector3::from(reference.position) - push * half + segment.carry_offset + tilt,
                     Vector3::from(reference.velocity),
                     Vector3::from(reference.acceleration),
@@ -142,10 +179,12 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             // let go.
             let rotation = match phase {
                 Phase::Squeeze => plan.tool_rotation(arm, &position, aim),
-                Phase::Release => {
+                // A regrasp lets go over its second half.
+                Phase::Release | Phase::Regrasp => {
+                    let (start, fade) = if phase == Phase::Release { (0.0, duration) } else { (0.5 * duration, 0.5 * duration) };
                     let r0 = turned_about(&axis, &segment.carry_rotation, contact.wrist_turn);
                     let deflection = se3::log_so3(&(r0.transpose() * se3::rotation(pose)));
-                    r0 * se3::exp_so3(&(deflection * quintic_time_scaling(since, duration).0))
+                    r0 * se3::exp_so3(&(deflection * quintic_time_scaling(since - start, fade).0))
                 }
                 Phase::Carry => turned_about(&axis, &segment.carry_rotation, contact.wrist_turn),
                 _ => segment.carry_rotation,
@@ -209,6 +248,31 @@ mod tests {
     use crate::control::Params;
 
     #[test]
+    fn a_regrasp_brakes_the_carry_and_lowers_the_parcel_straight_down() {
+        let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
+        let r = RegraspState { carry_time: 0.15, carry_rate: 0.8, depth: 0.03, lower_time: 0.5, ..RegraspState::default() };
+        let at = |t| regrasp_reference(&plan, &r, t, &[0.0; 3], &[0.0; 3]);
+        let left = plan.carry_reference_moved(0.15, &[0.0; 3], &[0.0; 3]);
+        assert_eq!(at(0.0).position, left.position);
+        assert!((Vector3::from(at(0.0).velocity) - Vector3::from(left.velocity) * 0.8).norm() < 1e-12, "no step in the velocity");
+        let brake = brake_time(0.8);
+        let stopped = plan.carry_reference_moved(0.15 + 0.5 * 0.8 * brake, &[0.0; 3], &[0.0; 3]).position;
+        let end = at(brake + 0.5);
+        assert!((end.position[2] - (stopped[2] - 0.03)).abs() < 1e-12 && (end.position[1] - stopped[1]).abs() < 1e-12, "{:?} {stopped:?}", end.position);
+        let held = at(5.0);
+        assert!((Vector3::from(held.position) - Vector3::from(end.position)).norm() < 1e-12, "held there");
+        assert!(Vector3::from(held.velocity).norm() < 1e-12 && Vector3::from(end.velocity).norm() < 1e-9);
+        // The rates are the derivatives of the reference, through the brake and down.
+        for t in [0.05, 0.2, 0.4] {
+            let e = 1e-6;
+            let (before, now, after) = (at(t - e), at(t), at(t + e));
+            for k in 0..3 {
+                assert!(((after.position[k] - before.position[k]) / (2.0 * e) - now.velocity[k]).abs() < 1e-6, "{t} {k}");
+            }
+        }
+    }
+
+    #[test]
     fn a_straight_line_runs_from_start_to_goal_at_rest_at_both_ends() {
         let start = se3::transform(&Matrix3::identity(), &Vector3::new(0.1, 0.2, 0.3));
         let goal = se3::transform(&Matrix3::identity(), &Vector3::new(0.1, 0.2, 0.5));
@@ -228,7 +292,7 @@ mod tests {
         let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
         let pose = plan.fingertip_target(0, plan.params.trajectory.pick, 0.0, plan.tool_aim[0]);
         let mut segment = ArmSegment::default();
-        segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2]);
+        segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2], &[0.0; 3]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
         let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0 };
@@ -259,7 +323,7 @@ mod tests {
         // The tool deflected by 0.1 rad about its own axis, the parcel 3 mm above its rest.
         let deflected = se3::transform(&(se3::rotation(&nominal) * se3::exp_so3(&Vector3::new(0.0, 0.0, 0.1))), &se3::translation(&nominal));
         let mut segment = ArmSegment { carry_rotation: se3::rotation(&nominal), ..ArmSegment::default() };
-        segment.enter(&plan, 0, Phase::Release, &deflected, place[2] + 0.003);
+        segment.enter(&plan, 0, Phase::Release, &deflected, place[2] + 0.003, &[0.0; 3]);
         assert!((segment.set_down - (0.003 + SET_DOWN_MARGIN)).abs() < 1e-12, "{}", segment.set_down);
         assert_eq!(set_down_depth(0.1, 0.2), SET_DOWN_MARGIN, "a parcel below its believed rest is not lifted");
         let reference = ParcelReference { position: place, ..Default::default() };

@@ -3,7 +3,9 @@
 //! ```text
 //! PreGrasp ─► Approach ─► Squeeze ─► Carry ─► Release ─► Retreat ─► Done
 //!  joint       task space   force     trajectory  force      task space
-//!  space       A = 0        ramps up  (ch. 3)     ramps down A = 0
+//!  space       A = 0  ▲     ramps up  (ch. 3)     ramps down A = 0
+//!                     └── Regrasp ◄──────┘ the parcel turned at lift-off: set it down,
+//!                         let go, and grasp it again shifted toward its centre of mass
 //! ```
 //! Any phase can end in `Failed` with a [`Failure`] reason; the controller then holds the arms
 //! with gravity compensation and damping.
@@ -42,6 +44,24 @@ pub struct Schedule {
     /// End the carry higher by how far the parcel hangs below its reference (a heavy parcel
     /// lags the lift by up to 2 cm), so that it too reaches the floor only in the set-down.
     pub set_down_sag: bool,
+    /// How many times a parcel that turns at lift-off is set down and grasped again, shifted
+    /// across the grasp axis toward the side it turned down to (0: never).
+    pub max_regrasps: u32,
+    /// The turn about the grasp axis since lift-off that starts a regrasp (rad): the torsional
+    /// friction does not hold the centre of mass's moment.
+    pub regrasp_turn: f64,
+    /// A turn starts a regrasp only while the carry has lifted the parcel less than this (m).
+    pub regrasp_window: f64,
+    /// How far across the grasp axis the centre of mass may lie from the parcel's centre, as a
+    /// fraction of that side (the belief the regrasps bisect: the first shift is half of it).
+    pub com_range: f64,
+    /// With regrasps, the carry starts by lifting the parcel this much (m) over `probe_duration`
+    /// (s) and holding it there for `probe_hold` (s): slowly enough that a parcel the fingertips
+    /// cannot hold pivots on its low edge, which stays on the floor, instead of spinning the
+    /// tools, and shows its turn to the camera before the path starts.
+    pub probe_height: f64,
+    pub probe_duration: f64,
+    pub probe_hold: f64,
 }
 
 impl Default for Schedule {
@@ -63,6 +83,18 @@ impl Default for Schedule {
             set_down_speed: 0.1,
             aim_set_down: true,
             set_down_sag: true,
+            max_regrasps: 2,
+            // Six times the nominal camera's 1° noise: 4° started regrasps of parcels the spin
+            // loop holds (first 200 `warehouse` episodes without the probe: 86 failures against 76).
+            regrasp_turn: 6f64.to_radians(),
+            regrasp_window: 0.05,
+            com_range: 0.25,
+            // 5° on the widest warehouse side (0.45 m) before its low edge leaves the floor. The
+            // first 200 `warehouse` episodes: 76 failures with a 0.5 s lift and 0.15 s hold, 69
+            // with 0.3 s hold, 67 with 0.8 s and 0.3 s.
+            probe_height: 0.02,
+            probe_duration: 0.8,
+            probe_hold: 0.3,
         }
     }
 }
@@ -99,11 +131,14 @@ pub enum Phase {
     Retreat = 5,
     Done = 6,
     Failed = 7,
+    /// Out of the carry's start back to the floor: the parcel lowered, the squeeze let go; the
+    /// approach to a shifted grasp follows.
+    Regrasp = 8,
 }
 
 impl Phase {
     /// All phases, in order of their codes.
-    pub const ALL: [Phase; 8] = [
+    pub const ALL: [Phase; 9] = [
         Phase::PreGrasp,
         Phase::Approach,
         Phase::Squeeze,
@@ -112,6 +147,7 @@ impl Phase {
         Phase::Retreat,
         Phase::Done,
         Phase::Failed,
+        Phase::Regrasp,
     ];
 
     /// The phase's numeric code (an FMU output).
@@ -130,6 +166,7 @@ impl Phase {
             Phase::Retreat => "retreat",
             Phase::Done => "done",
             Phase::Failed => "failed",
+            Phase::Regrasp => "regrasp",
         }
     }
 }
@@ -169,6 +206,9 @@ impl Failure {
 pub struct Timeline {
     /// `starts[k]` is the start of phase `Phase::ALL[k]`, for PreGrasp … Done.
     pub starts: [f64; 7],
+    /// Start and end of the last regrasp (s; empty without one): the phases from the approach
+    /// on run again after it.
+    pub regrasp: [f64; 2],
 }
 
 impl Timeline {
@@ -187,18 +227,35 @@ impl Timeline {
         for k in 0..6 {
             starts[k + 1] = starts[k] + durations[k];
         }
-        Self { starts }
+        Self { starts, regrasp: [0.0; 2] }
     }
 
     /// The scheduled phase at time `t` and the time since it began.
     pub fn phase_at(&self, t: f64) -> (Phase, f64) {
+        if (self.regrasp[0]..self.regrasp[1]).contains(&t) {
+            return (Phase::Regrasp, t - self.regrasp[0]);
+        }
         let k = (0..7).rev().find(|&k| t >= self.starts[k]).unwrap_or(0);
         (Phase::ALL[k], t - self.starts[k])
     }
 
     /// Start time of `phase` (Done for `Failed`).
     pub fn start(&self, phase: Phase) -> f64 {
-        self.starts[(phase.code() as usize).min(6)]
+        match phase {
+            Phase::Regrasp => self.regrasp[0],
+            _ => self.starts[(phase.code() as usize).min(6)],
+        }
+    }
+
+    /// A regrasp of `duration` from time `t` (s), then the approach and the phases after it
+    /// again with the durations of `planned`.
+    pub fn regrasp_from(&mut self, t: f64, duration: f64, planned: &Timeline) {
+        self.regrasp = [t, t + duration];
+        let approach = Phase::Approach.code() as usize;
+        self.starts[approach] = t + duration;
+        for k in approach..6 {
+            self.starts[k + 1] = self.starts[k] + planned.starts[k + 1] - planned.starts[k];
+        }
     }
 
     /// Make `phase` (PreGrasp … Retreat) last at least `duration` (s), the phases after it later.
@@ -213,7 +270,11 @@ impl Timeline {
     /// Duration of `phase` (0 for Done and Failed).
     pub fn duration(&self, phase: Phase) -> f64 {
         let k = phase.code() as usize;
-        if k >= 6 { 0.0 } else { self.starts[k + 1] - self.starts[k] }
+        match phase {
+            Phase::Regrasp => self.regrasp[1] - self.regrasp[0],
+            _ if k >= 6 => 0.0,
+            _ => self.starts[k + 1] - self.starts[k],
+        }
     }
 
     /// The durations of PreGrasp … Retreat (s).
@@ -262,6 +323,42 @@ pub fn carry_failure(bounds: &FailureBounds, parcel_z: f64, reference_z: f64, sl
     }
 }
 
+/// The regrasps so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RegraspState {
+    pub count: u32,
+    /// The grasp's shift across the grasp axis from the face's centre (m).
+    pub shift: f64,
+    /// The carry's time when the last regrasp left it (s) and its clock's rate then: where and
+    /// how fast the regrasp runs it back from.
+    pub carry_time: f64,
+    pub carry_rate: f64,
+    /// Where the last regrasp's set-down left the parcel from the pick (m, horizontal): the
+    /// carry's path starts there.
+    pub moved: [f64; 3],
+    /// How far the last regrasp lowers the parcel (m), and over how long (s).
+    pub depth: f64,
+    pub lower_time: f64,
+}
+
+impl RegraspState {
+    /// How long the regrasp takes (s): the carry braked and the parcel lowered, then as long
+    /// again for the squeeze to let go.
+    pub fn duration(&self) -> f64 {
+        2.0 * (super::reference::brake_time(self.carry_rate) + self.lower_time)
+    }
+}
+
+/// The shift of the next grasp across the grasp axis (m), if a parcel that turned by `turn`
+/// (rad) about the grasp axis since lift-off, lifted `lift` (m) so far, is to be grasped again:
+/// its centre of mass lies on the side it turned down to (a positive turn lifts the +across side).
+/// Bisection over the believed range `±com_range · side` (`side` the parcel's side across the
+/// axis, m): each regrasp moves the grasp by half the last step.
+pub fn regrasp_shift(s: &Schedule, regrasps: &RegraspState, turn: f64, lift: f64, side: f64) -> Option<f64> {
+    let step = s.com_range * side / 2f64.powi(regrasps.count as i32 + 1);
+    (regrasps.count < s.max_regrasps && lift < s.regrasp_window && turn.abs() > s.regrasp_turn).then(|| regrasps.shift - turn.signum() * step)
+}
+
 /// At the end: the parcel further than the place tolerance from the place position.
 pub fn place_failure(bounds: &FailureBounds, parcel: &[f64; 3], place: &[f64; 3]) -> Option<Failure> {
     let miss = ((parcel[0] - place[0]).powi(2) + (parcel[1] - place[1]).powi(2) + (parcel[2] - place[2]).powi(2)).sqrt();
@@ -280,6 +377,21 @@ mod tests {
         t.lengthen(Phase::Retreat, 0.75);
         assert!((t.duration(Phase::Retreat) - 0.75).abs() < 1e-12 && (t.start(Phase::Done) - 7.95).abs() < 1e-12, "{:?}", t.starts);
         assert!((t.start(Phase::Retreat) - 7.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_regrasp_runs_the_phases_from_the_approach_again_after_it() {
+        let planned = Timeline::from_durations(&[2.0, 0.8, 1.0, 3.0, 0.4, 0.6]);
+        let mut t = planned;
+        t.lengthen(Phase::Carry, 3.1);
+        assert_eq!(t.phase_at(3.99).0, Phase::Carry);
+        t.regrasp_from(4.0, 0.8, &planned);
+        assert_eq!(t.phase_at(4.0), (Phase::Regrasp, 0.0));
+        assert!((t.phase_at(4.5).1 - 0.5).abs() < 1e-12 && (t.duration(Phase::Regrasp) - 0.8).abs() < 1e-12 && t.start(Phase::Regrasp) == 4.0);
+        assert_eq!(t.phase_at(4.8), (Phase::Approach, 0.0));
+        assert_eq!(t.phase_at(5.7).0, Phase::Squeeze);
+        assert!((t.start(Phase::Carry) - 6.6).abs() < 1e-12 && (t.duration(Phase::Carry) - 3.0).abs() < 1e-12, "the planned carry: {:?}", t.starts);
+        assert!((t.start(Phase::Done) - 10.6).abs() < 1e-12);
     }
 
     #[test]
@@ -315,6 +427,24 @@ mod tests {
         let place = [0.0, 0.4, 0.1];
         assert_eq!(place_failure(&b, &[0.03, 0.439, 0.1], &place), None);
         assert_eq!(place_failure(&b, &[0.03, 0.45, 0.1], &place), Some(Failure::MissedTarget));
+    }
+
+    #[test]
+    fn regrasps_bisect_toward_the_side_the_parcel_turned_down_to() {
+        let s = Schedule::default();
+        let side = 0.4;
+        let none = RegraspState::default();
+        assert_eq!(regrasp_shift(&s, &none, 0.04, 0.01, side), None, "a turn inside the camera's noise");
+        assert_eq!(regrasp_shift(&s, &none, -0.2, 0.05, side), None, "lifted past the window");
+        // Turned negative about the grasp axis: the centre of mass is on the +across side.
+        let first = regrasp_shift(&s, &none, -0.2, 0.01, side).unwrap();
+        assert!((first - 0.05).abs() < 1e-12, "side/8: {first}");
+        let once = RegraspState { count: 1, shift: first, ..none };
+        let second = regrasp_shift(&s, &once, 0.2, 0.01, side).unwrap();
+        assert!((second - 0.025).abs() < 1e-12, "back by side/16: {second}");
+        let twice = RegraspState { count: 2, shift: second, ..none };
+        assert_eq!(regrasp_shift(&s, &twice, 0.2, 0.01, side), None, "at most max_regrasps");
+        assert_eq!(regrasp_shift(&Schedule { max_regrasps: 0, ..s }, &none, -0.2, 0.01, side), None);
     }
 
     #[test]

@@ -110,6 +110,20 @@ impl TrajectoryParams {
     }
 }
 
+/// The reference `r` at path parameter `s` (`ds = ṡ`, `dds = s̈`) with the path's start moved by
+/// `offset` (m): `p + offset·(1 − σ(s))`, σ a quintic from 0 at the start to 1 at mid-way, so
+/// the path leaves from where a regrasp's set-down left the parcel and still reaches the place.
+pub fn move_path_start(r: ParcelReference, s: f64, ds: f64, dds: f64, offset: &[f64; 3]) -> ParcelReference {
+    let (sigma, d_sigma, dd_sigma) = quintic_time_scaling(s, 0.5);
+    let mut r = r;
+    for (k, d) in offset.iter().enumerate() {
+        r.position[k] += d * (1.0 - sigma);
+        r.velocity[k] -= d * d_sigma * ds;
+        r.acceleration[k] -= d * (dd_sigma * ds * ds + d_sigma * dds);
+    }
+    r
+}
+
 /// The reference `r` at path parameter `s` (`ds = ṡ`, `dds = s̈`) with the path's end moved by
 /// `offset` (m): `p + offset·σ(s)`, σ a quintic from 0 at mid-way (the top of the lift) to 1 at
 /// the end, so a raise only shortens the descent.
@@ -127,6 +141,23 @@ pub fn move_path_end(r: ParcelReference, s: f64, ds: f64, dds: f64, offset: &[f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_moved_start_is_the_derivative_of_its_position_and_leaves_the_end_alone() {
+        let traj = TrajectoryParams::default();
+        let moved = |t: f64| {
+            let (s, ds, dds) = quintic_time_scaling(t, traj.duration);
+            move_path_start(traj.reference(t), s, ds, dds, &[-0.02, -0.01, 0.0])
+        };
+        assert_eq!(moved(0.0).position, [traj.pick[0] - 0.02, traj.pick[1] - 0.01, traj.pick[2]]);
+        assert_eq!(moved(0.5 * traj.duration).position, traj.reference(0.5 * traj.duration).position);
+        let (t, e) = (0.4, 1e-6);
+        let (before, at, after) = (moved(t - e), moved(t), moved(t + e));
+        for k in 0..3 {
+            assert!(((after.position[k] - before.position[k]) / (2.0 * e) - at.velocity[k]).abs() < 1e-6);
+            assert!(((after.velocity[k] - before.velocity[k]) / (2.0 * e) - at.acceleration[k]).abs() < 1e-4);
+        }
+    }
 
     #[test]
     fn a_raised_end_is_the_derivative_of_its_position_and_leaves_the_lift_alone() {

@@ -17,8 +17,9 @@ pub fn params() -> Params {
     p
 }
 
-/// Long enough to reach `Done` with the default schedule and trajectory (s).
-pub const DURATION: f64 = 8.0;
+/// Long enough to reach `Done` with the default schedule and trajectory (s), the carry's probe
+/// included.
+pub const DURATION: f64 = 9.0;
 
 /// The parcel's turn about world x at time `t` of the carry (rad): up to 0.1 rad, and a tilt
 /// about y half as large, as a quaternion `[w, x, y, z]`.
