@@ -44,6 +44,19 @@ pub fn arm_urdf() -> Result<urdf_rs::Robot, RobotError> {
     urdf_rs::read_from_string(IIWA14_URDF).map_err(|e| RobotError::Urdf(e.to_string()))
 }
 
+/// [`arm_urdf`] parsed once per process: a campaign generates every episode's scene from it.
+///
+/// # Errors
+/// As [`arm_urdf`].
+pub fn parsed_arm_urdf() -> Result<&'static urdf_rs::Robot, RobotError> {
+    static ROBOT: std::sync::OnceLock<urdf_rs::Robot> = std::sync::OnceLock::new();
+    if let Some(robot) = ROBOT.get() {
+        return Ok(robot);
+    }
+    let robot = arm_urdf()?;
+    Ok(ROBOT.get_or_init(|| robot))
+}
+
 /// The one link that is no joint's child: the arm's base.
 ///
 /// # Errors

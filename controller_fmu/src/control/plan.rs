@@ -60,6 +60,25 @@ const FLANGE_TO_FINGERTIP: f64 = 0.06;
 /// lies nearly along the face, and its links would rub the parcel.
 pub const WRIST_FACE_CLEARANCE: f64 = 0.005;
 
+/// Both chains of `urdf` (full and locked A3) to the fingertip, base at the origin. The embedded
+/// URDF's (the FMU's resource file is the same text) is parsed once per process: a campaign builds
+/// a plan per episode, and parsing took a fifth of it.
+fn urdf_arms(urdf: &str) -> Result<(Arm<7>, Arm<6>), crate::model::ModelError> {
+    let parse = |text: &str| {
+        let tip = crate::model::DEFAULT_TIP;
+        Ok((Arm::<7>::from_urdf_str(text, tip, ChainMode::Full7)?, Arm::<6>::from_urdf_str(text, tip, ChainMode::LockedA3)?))
+    };
+    if urdf != crate::model::IIWA14_URDF {
+        return parse(urdf);
+    }
+    static EMBEDDED: std::sync::OnceLock<(Arm<7>, Arm<6>)> = std::sync::OnceLock::new();
+    if let Some(arms) = EMBEDDED.get() {
+        return Ok(arms.clone());
+    }
+    let arms = parse(urdf)?;
+    Ok(EMBEDDED.get_or_init(|| arms).clone())
+}
+
 /// How the tool points at the fingertip: pitched down from the horizontal by `pitch`, its
 /// horizontal part turned from the base's direction toward the push by `yaw` (rad).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -126,12 +145,9 @@ impl Plan {
         ];
         let gravity = Vector3::from(params.gravity);
         let model_error = |e: crate::model::ModelError| ParamError::Model(e.to_string());
-        let build7 = |base: &Matrix4<f64>| {
-            Arm::<7>::from_urdf_str(urdf, crate::model::DEFAULT_TIP, ChainMode::Full7)?.with_base_pose(base)?.with_gravity(&gravity)
-        };
-        let build6 = |base: &Matrix4<f64>| {
-            Arm::<6>::from_urdf_str(urdf, crate::model::DEFAULT_TIP, ChainMode::LockedA3)?.with_base_pose(base)?.with_gravity(&gravity)
-        };
+        let (arm7, arm6) = urdf_arms(urdf).map_err(model_error)?;
+        let build7 = |base: &Matrix4<f64>| arm7.clone().with_base_pose(base)?.with_gravity(&gravity);
+        let build6 = |base: &Matrix4<f64>| arm6.clone().with_base_pose(base)?.with_gravity(&gravity);
         let models = [build7(&bases[0]).map_err(model_error)?, build7(&bases[1]).map_err(model_error)?];
         let bounds = JointBounds::new(&models[0], &params.limits, params.trajectory.timing);
         let mut plan = Self {
