@@ -105,6 +105,8 @@ pub struct MujocoPlant {
     diverged: Option<String>,
     /// Hash of `xml`, to match snapshots to scenes.
     scene_hash: u64,
+    /// Whether `xml` is [`mjcf::scene_mjcf`] of `spec` (not an MJCF given to [`MujocoPlant::from_scene_xml`]).
+    xml_of_spec: bool,
     /// The fingertip–parcel normal forces of the last constraint solve (N), per arm.
     tip_force: [f64; N_ARMS],
 }
@@ -142,7 +144,9 @@ impl MujocoPlant {
     /// [`PlantError::Scene`] if `spec` does not validate, [`PlantError::Backend`] if the
     /// generated MJCF does not compile.
     pub fn new(spec: &SceneSpec) -> Result<Self, PlantError> {
-        Self::from_scene_xml(spec, scene_xml_for(spec)?)
+        let mut plant = Self::from_scene_xml(spec, scene_xml_for(spec)?)?;
+        plant.xml_of_spec = true;
+        Ok(plant)
     }
 
     /// Builds the scene `spec` from `xml`, an MJCF of it (e.g. [`mjcf::scene_mjcf`]'s output
@@ -157,6 +161,7 @@ impl MujocoPlant {
         let mut plant = Self {
             spec: spec.clone(),
             scene_hash: hash_xml(&xml),
+            xml_of_spec: false,
             xml,
             data,
             idx,
@@ -361,13 +366,17 @@ fn scene_xml_for(spec: &SceneSpec) -> Result<String, PlantError> {
 
 impl Plant for MujocoPlant {
     fn reset(&mut self, scene: &SceneSpec) -> Result<(), PlantError> {
-        let xml = scene_xml_for(scene)?;
-        if xml != self.xml {
-            let (data, idx) = compile(&xml)?;
-            self.data = data;
-            self.idx = idx;
-            self.scene_hash = hash_xml(&xml);
-            self.xml = xml;
+        // The MJCF is a function of the spec: the same spec needs neither a new MJCF nor a compile.
+        if !(self.xml_of_spec && *scene == self.spec) {
+            let xml = scene_xml_for(scene)?;
+            if xml != self.xml {
+                let (data, idx) = compile(&xml)?;
+                self.data = data;
+                self.idx = idx;
+                self.scene_hash = hash_xml(&xml);
+                self.xml = xml;
+            }
+            self.xml_of_spec = true;
         }
         self.spec = scene.clone();
         self.restart();
