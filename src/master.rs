@@ -117,8 +117,7 @@ impl Scenario {
     /// [`planned_timing`](Self::planned_timing) as `controller`, built with this scenario's
     /// parameters, times it.
     fn timing_of(&self, controller: &Controller) -> PlannedTiming {
-        let (_, timeline) = controller.planned_timeline(&self.scene.arm_start_q);
-        let durations = controller.planned_durations(&self.scene.arm_start_q);
+        let (_, timeline, durations) = controller.planned_timeline_and_durations(&self.scene.arm_start_q);
         let tool_aim = controller.tool_aim().map(|a| [a.pitch, a.yaw]);
         PlannedTiming { timeline, durations, requested: controller.requested_durations(), tool_aim }
     }

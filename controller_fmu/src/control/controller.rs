@@ -124,8 +124,20 @@ impl Controller {
 
     /// The durations of PreGrasp … Retreat as timed, with the joint-space move from `start_q`.
     pub fn planned_durations(&self, start_q: &[[f64; 7]; 2]) -> [f64; 6] {
+        self.durations_with(&self.plan.joint_move(&start_q.map(SVector::<f64, 7>::from)))
+    }
+
+    /// [`planned_timeline`](Self::planned_timeline) and [`planned_durations`](Self::planned_durations)
+    /// from one timing of the joint-space move (the move is most of either's cost).
+    pub fn planned_timeline_and_durations(&self, start_q: &[[f64; 7]; 2]) -> (JointMove, Timeline, [f64; 6]) {
+        let (mv, timeline) = self.planned_timeline(start_q);
+        (mv, timeline, self.durations_with(&mv))
+    }
+
+    /// The durations of PreGrasp … Retreat as timed, the first being the joint-space move `mv`.
+    fn durations_with(&self, mv: &JointMove) -> [f64; 6] {
         let mut d = self.plan.durations;
-        d[0] = self.plan.joint_move(&start_q.map(SVector::<f64, 7>::from)).duration;
+        d[0] = mv.duration;
         d
     }
 
