@@ -89,6 +89,7 @@ impl ArmEval {
     }
 
     /// The quantities of the joints `dofs` (a chain of `N` of the seven).
+    #[inline]
     pub fn select<const N: usize>(&self, dofs: &[usize; N]) -> ArmDynamics<N> {
         ArmDynamics {
             pose: self.pose,
@@ -101,11 +102,13 @@ impl ArmEval {
 }
 
 /// A chain's feedforward and feedback torques as 7-vectors, zero at the joints it leaves out.
+#[inline]
 pub fn scatter_torques<const N: usize>(r: &HybridTorques<N>, dofs: &[usize; N]) -> (SVector<f64, 7>, SVector<f64, 7>) {
     (scatter(&r.feedforward, dofs), scatter(&r.feedback, dofs))
 }
 
 /// An `N`-vector over `dofs` as a 7-vector with zeros elsewhere.
+#[inline]
 pub fn scatter<const N: usize>(v: &SVector<f64, N>, dofs: &[usize; N]) -> SVector<f64, 7> {
     let mut out = SVector::<f64, 7>::zeros();
     for (k, &j) in dofs.iter().enumerate() {

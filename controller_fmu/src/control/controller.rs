@@ -341,7 +341,7 @@ impl Controller {
                         let (feedforward, feedback) = computed_torque(&p.joint, &eval.mass_matrix, &eval.bias, &eval.q, &eval.qd, &r);
                         Ok(ArmTorques { feedforward, feedback, pose_error: None, sigma_min: None })
                     }
-                    Some(target) => task_space_torques(p, &mut s.hybrid[arm], eval, &target, &plan.pregrasp_q[arm], h, sigma_due),
+                    Some(ref target) => task_space_torques(p, &mut s.hybrid[arm], eval, target, &plan.pregrasp_q[arm], h, sigma_due),
                 }
             };
             let mut tau = None;
