@@ -231,12 +231,13 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// 111 of the first 200 `thesis` parcels through these sensors stopped with A7 past its
 /// datasheet speed. Now the estimate turns with the tools between samples (28 stopped) and the
 /// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
-/// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction).
+/// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction; 68 and 101
+/// since the carry starts with the regrasp's probe).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
-    for (index, mass) in [(68, 3.412), (110, 2.211)] {
+    for (index, mass) in [(68, 3.412), (101, 2.532)] {
         // The set-down and the turn counted as slip save some too: pinned without them.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.perception.turn_time_constant = c.perception.filter_time_constant;
@@ -249,31 +250,32 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 
 /// The estimate's prior. From 0 kg at lift-off the arms carry none of a heavy parcel's weight
 /// in their model until the filter catches up; the parcel lags its lift (12 mm in 0.16 s for
-/// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (here A1 at 1.009×
-/// and A4 at 1.003× in episodes 290 and 345). With the A3 hold's bound and the turn counted from
-/// 0.01 rad (one or both), 290 succeeds from 0 kg too and no episode of the first 400 needs the prior;
-/// 345 still does, with the governor off.
+/// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (A1 at 1.009× and A4
+/// at 1.003× in `thesis` episodes 290 and 345 when the prior came). Since the carry starts with the
+/// regrasp's slow probe lift no `thesis` episode of the first 400 needs it; in `warehouse`,
+/// episodes 30 and 50 (7.9 and 7.7 kg) still do, with the governor off.
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
-    let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(345, 7.362)] {
-        // The carry's speed governor saves 345 too: pinned as it came, without it.
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(30, 7.946), (50, 7.694)] {
+        // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.estimator.prior_mass_kg = 0.0;
             c.limits.carry_governor_onset = 1.0;
         });
-        assert!(without.velocity_stop.is_some(), "episode {index} from 0 kg: {:?}", without.failure);
+        assert!(stopped_in_the_carry(&without, &["A4"]), "episode {index} from 0 kg: {:?} {:?}", without.failure, without.velocity_stop);
     }
 }
 
 /// The `fastest` carry's velocity margin. TOPP-RA rides the velocity bound from the lift on;
-/// a parcel still settling between the fingertips (6.2 and 6.9 kg here) disturbs the tracking,
-/// and A4 overshot the reference's 92 % by more than 8 %. Timed for 85 % it stays inside.
+/// a parcel still settling between the fingertips (5.6 and 5.1 kg here; 6.2 and 6.9 kg, episodes
+/// 40 and 108, before the carry started with the regrasp's probe) disturbs the tracking, and A4
+/// overshot the reference's 92 % by more than 8 %. Timed for 85 % it stays inside.
 #[test]
 fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
     use controller_fmu::control::timing::TimingMode;
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(40, 6.164), (108, 6.926)] {
+    for (index, mass) in [(4, 5.634), (14, 5.065)] {
         let fastest = |sc: &mut parcel_lift::master::Scenario| sc.controller.trajectory.timing = TimingMode::Fastest;
         // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, fastest, |c| {
@@ -305,11 +307,11 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 /// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (then 44, 206, 248; pinned now on 40, 52, 58). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 13, 15, 73). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(40, 8.984), (52, 5.349), (58, 6.544)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(13, 6.416), (15, 2.510), (73, 2.751)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
@@ -330,26 +332,26 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// (`force_closure.turn_onset`, `turn_speed`).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    warehouse_saved(&[(13, 6.416), (58, 6.544)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(58, 6.544), (192, 6.988)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
 /// floor levels by pivoting on that edge, which stays where it landed: its centre moves by
 /// `½s_z sin θ` along y (episode 97: 19.0 mm short of the place in y, 0.29 m tall, turned by
-/// 9°). The carry now ends that much short of the place (`schedule.aim_set_down`).
+/// 9°; pinned now on 26 and 62). The carry now ends that much short of the place (`schedule.aim_set_down`).
 #[test]
 fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
-    warehouse_saved(&[(97, 3.962), (235, 8.277)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+    warehouse_saved(&[(26, 11.019), (62, 7.510)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm). The carry now
-/// ends higher by the measured sag (`schedule.set_down_sag`).
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 135
+/// and 141). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(40, 8.984), (53, 9.815)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(135, 7.703), (141, 10.884)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
@@ -360,7 +362,8 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 /// alone (`force_closure.torsion_from_hold`).
 #[test]
 fn a_turn_rate_spike_does_not_latch_the_squeeze() {
-    warehouse_saved(&[(139, 1.772), (204, 6.880)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A7"]));
+    // With the regrasp's probe it saves one of the first 400 (docs/campaign.md).
+    warehouse_saved(&[(140, 3.974)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -380,37 +383,39 @@ fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
 /// scale is now bounded by 8 S (`hybrid.a3_hold_ratio`).
 #[test]
 fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
-    let thesis = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(1963, 5.053), (1208, 7.435)] {
-        let without = saved_by_the_fix(&thesis, index, mass, |_| {}, |c| c.hybrid.a3_hold_ratio = 0.0);
-        assert!(stopped_in_the_carry(&without, &["A1"]), "thesis episode {index} without the bound: {:?} {:?}", without.failure, without.velocity_stop);
-    }
-    warehouse_saved(&[(91, 2.955), (355, 5.108)], |c| c.hybrid.a3_hold_ratio = 0.0, |s| stopped_in_the_carry(s, &["A1"]));
+    // (Pinned on `thesis` 1963 and 1208 too until the regrasp's probe changed their carries.)
+    warehouse_saved(&[(91, 2.955), (186, 8.182)], |c| c.hybrid.a3_hold_ratio = 0.0, |s| stopped_in_the_carry(s, &["A1"]));
 }
 
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 76 and 88). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 138). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(76, 5.362), (88, 2.481)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(129, 9.263), (138, 5.637)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
 
 /// The master's grace past the planned end. A turned parcel's set-down lengthens the release
-/// (episode 287 of `warehouse`: 1.8 s, the parcel turned 15°), the retreat follows, and at 3 s
-/// of grace the episode was cut off still retreating and counted `incomplete`; it now runs to
-/// its end and is judged there (missed by 5 cm: the parcel levelled off the place).
+/// (episode 287 of `warehouse` without regrasps: 1.8 s, the parcel turned 15°), the retreat
+/// follows, and at 3 s of grace the episode was cut off still retreating and counted
+/// `incomplete`; it now runs to its end and is judged there (missed by 5 cm: the parcel levelled
+/// off the place; with the regrasp it is placed). Each regrasp lengthens the episode too, by what
+/// the master allows on top (episode 1712: two regrasps, 16.3 s, placed).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
     let draw = envelope.draw(1, 287);
     assert!((draw.mass_kg - 1.394).abs() < 1e-3, "episode 287 draws {} kg", draw.mass_kg);
-    let s = run_scenario(&envelope.scenario(&draw)).expect("runs").summary;
+    let mut sc = envelope.scenario(&draw);
+    sc.controller.schedule.max_regrasps = 0;
+    let s = run_scenario(&sc).expect("runs").summary;
     assert_eq!(s.failure.as_deref(), Some("missed_target"), "{:?}", s.failure_detail);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 1712))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 16.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
