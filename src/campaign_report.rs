@@ -308,6 +308,46 @@ fn floor_yaw(rows: &[Row]) -> String {
     )
 }
 
+/// How many episodes the controller grasped again, and how many of each count succeeded; empty
+/// if none was.
+fn regrasps(rows: &[Row]) -> String {
+    let max = rows.iter().map(|r| r.outcome.regrasps).max().unwrap_or(0);
+    if max == 0 {
+        return String::new();
+    }
+    let mut md = String::from("**Regrasps.** Episodes by how often the parcel turned at lift-off and was grasped again nearer its centre of mass:\n\n| regrasps | episodes | successes |\n|---|---|---|\n");
+    for k in 0..=max {
+        let of: Vec<&Row> = rows.iter().filter(|r| r.outcome.regrasps == k && r.outcome.sim_time_s > 0.0).collect();
+        let ok = of.iter().filter(|r| r.outcome.success).count();
+        let _ = writeln!(md, "| {k} | {} | {ok} ({}) |", of.len(), pct(ok as f64 / of.len().max(1) as f64));
+    }
+    md.push('\n');
+    md
+}
+
+/// The episodes by the static squeeze the CoM's moment about the grasp axis needs at the world's
+/// torsional friction, `m g |dy| / μ_t` (N, `dy` the CoM's offset across the axis), and how many
+/// of each band succeeded; empty if no parcel's CoM is off across the axis.
+fn gravity_moment(rows: &[Row]) -> String {
+    const BANDS: [f64; 9] = [0.0, 25.0, 50.0, 100.0, 200.0, 300.0, 450.0, 600.0, f64::INFINITY];
+    let need = |r: &Row| r.draw.mass_kg * 9.81 * r.draw.com_m[1].abs() / r.draw.world_mu_t_m;
+    if rows.iter().all(|r| r.draw.com_m[1] == 0.0) {
+        return String::new();
+    }
+    let mut md = String::from(
+        "**The CoM's moment about the grasp axis.** The squeeze at which torsional friction alone holds it, m g |dy| / μ_t at the world's \
+         μ_t, against what happened:\n\n| static squeeze needed | episodes | successes |\n|---|---|---|\n",
+    );
+    for w in BANDS.windows(2) {
+        let of: Vec<&Row> = rows.iter().filter(|r| (w[0]..w[1]).contains(&need(r))).collect();
+        let ok = of.iter().filter(|r| r.outcome.success).count();
+        let band = if w[1].is_finite() { format!("{:.0}–{:.0} N", w[0], w[1]) } else { format!("≥ {:.0} N", w[0]) };
+        let _ = writeln!(md, "| {band} | {} | {ok} ({}) |", of.len(), pct(ok as f64 / of.len().max(1) as f64));
+    }
+    md.push('\n');
+    md
+}
+
 /// The report's Markdown body for one campaign (headed at level `h`), with its figures at
 /// `figures` (relative paths as written into the Markdown).
 pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64, h: &str, figures: [&str; 2]) -> String {
@@ -341,6 +381,8 @@ pub fn section(rows: &[Row], s: &CampaignSummary, envelope: &Envelope, seed: u64
     );
     md += &successes_measured(rows);
     md += &floor_yaw(rows);
+    md += &regrasps(rows);
+    md += &gravity_moment(rows);
     let _ = writeln!(md, "The envelope, resolved (a number is fixed, `uniform` drawn, `world` the world's value):\n\n| key | value |\n|---|---|");
     if let Some(o) = s.envelope.as_object() {
         for (k, v) in o {
@@ -785,6 +827,25 @@ mod tests {
         assert!(md.contains("2 episodes start turned by more than the cell's 5°") && md.contains("1 of them ended `turned`"), "{md}");
         assert!(md.contains("changed by 7.5° at the median against 8.0° drawn"), "{md}");
         assert_eq!(floor_yaw(&rows[2..]), "");
+    }
+
+    #[test]
+    fn the_regrasp_and_moment_paragraphs_count_by_regrasps_and_by_the_squeeze_needed() {
+        let envelope = Envelope::load("warehouse").unwrap();
+        let row = |index: u64, regrasps: u32, mass: f64, dy: f64, success: bool| {
+            let mut outcome = Outcome::refused(if success { "" } else { "velocity_limit" }, Criterion::Cell, 0.0);
+            (outcome.success, outcome.regrasps, outcome.sim_time_s) = (success, regrasps, 5.0);
+            let mut draw = envelope.draw(1, index);
+            (draw.mass_kg, draw.com_m[1], draw.world_mu_t_m) = (mass, dy, 0.01);
+            Row { index, draw, outcome }
+        };
+        // 10 N, 49 N, 981 N of squeeze needed.
+        let rows = [row(0, 0, 1.0, 0.0102, true), row(1, 1, 5.0, 0.01, true), row(2, 2, 10.0, 0.1, false)];
+        let md = regrasps(&rows);
+        assert!(md.contains("| 0 | 1 | 1 (100.0 %) |") && md.contains("| 1 | 1 | 1 (100.0 %) |") && md.contains("| 2 | 1 | 0 (0.0 %) |"), "{md}");
+        assert_eq!(regrasps(&rows[..1]), "");
+        let md = gravity_moment(&rows);
+        assert!(md.contains("| 0–25 N | 1 | 1 (100.0 %) |") && md.contains("| 25–50 N | 1 | 1") && md.contains("| ≥ 600 N | 1 | 0 (0.0 %) |"), "{md}");
     }
 
     #[test]
