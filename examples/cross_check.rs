@@ -87,8 +87,9 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-/// Significant digits of the inputs in `_in.csv` (all 17 would not fit in 1 MB).
-const INPUT_DIGITS: usize = 12;
+/// Significant digits of the inputs in `_in.csv` (all 17 would not fit in 1 MB; 12 did until the
+/// regrasp's probe lengthened the episode by 1.1 s).
+const INPUT_DIGITS: usize = 11;
 
 /// `inputs` at time `t`, each value rounded to [`INPUT_DIGITS`] significant digits: the reference
 /// is computed from exactly what `_in.csv` holds.
