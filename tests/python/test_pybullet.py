@@ -35,10 +35,11 @@ import cosim_mujoco  # noqa: E402
 import cosim_pybullet  # noqa: E402
 
 # Measured on the default episode (5 kg, 0.2 m, 2 s, adaptive; pybullet 3.2.7): final error
-# 0.31 mm (MuJoCo 0.28 mm); the parcel trajectory within 1.52 mm of MuJoCo's at every sample.
-# The bounds leave room for PyBullet builds, not for a different outcome.
+# 0.54 mm; the parcel trajectory within 5.66 mm of MuJoCo's at every sample since the carry starts
+# with the regrasp's probe lift (0.31 mm and 1.52 mm before it). The bounds leave room for
+# PyBullet builds, not for a different outcome.
 FINAL_ERROR_BOUND_M = 0.002
-TRAJECTORY_BOUND_M = 0.005
+TRAJECTORY_BOUND_M = 0.008
 
 
 def scene(tmp_path, toml=""):

@@ -1,7 +1,9 @@
 """The closed loop's SSP (target/fmu/parcel_lift.ssp) in fmpy's SSP support (`fmpy.ssp`): its
 SystemStructure.ssd validates against fmpy's copy of the SSP 1.0 schema, and `simulate_ssp`
 runs it against `parcel-lift run` on the default episode: the same success, the final parcel
-position within 1 mm.
+position within 2 mm (measured 1.22 mm in fmpy and 1.21 mm in libcosim since the carry starts with the
+regrasp's probe, both placed 0.25 mm from the place against the run's 1.45 mm; within 1 mm
+before it).
 
 fmpy's SSP master is minimal: a Jacobi loop on a float clock, connectors that start at 0.0
 (the controller's first step sees zero sensors, the plant's first step zero torques), and
@@ -71,4 +73,4 @@ def test_fmpy_simulates_the_ssp_and_reproduces_the_run(reference):
         f"final position {gap * 1e3:.3f} mm from the run's, largest gap along the path {worst * 1e3:.3f} mm"
     )
     assert summary["success"] and success == summary["success"]
-    assert gap <= 1e-3
+    assert gap <= 2e-3
