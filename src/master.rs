@@ -310,13 +310,6 @@ pub struct Episode {
 /// retreating.
 pub const LATE_GRACE_S: f64 = 8.0;
 
-/// The most the controller's regrasps can add to the episode (s): each runs the carry back
-/// from its first few centimetres, lets go, and approaches and squeezes again.
-fn regrasp_allowance(c: &Params) -> f64 {
-    let s = &c.schedule;
-    f64::from(s.max_regrasps) * (1.0 + 2.0 * s.release_duration + s.approach_duration + s.squeeze_duration)
-}
-
 /// Run one episode of `scenario` against `plant` with `backend`.
 ///
 /// # Errors
@@ -333,7 +326,7 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     let steps = (scenario.duration_of(planned.as_ref()) / h).ceil() as usize;
     // The controller slows its carry near a joint's speed limit and lengthens its retreat if the
     // release left a tool where the planned one would break a limit: up to `LATE_GRACE_S` more.
-    let late_steps = ((LATE_GRACE_S + regrasp_allowance(&scenario.controller)) / h).ceil() as usize;
+    let late_steps = ((LATE_GRACE_S + scenario.controller.schedule.regrasp_allowance()) / h).ceil() as usize;
     let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);

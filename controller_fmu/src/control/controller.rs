@@ -22,7 +22,7 @@ use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
 use super::params::{ParamError, Params};
 use super::plan::Plan;
-use super::reference::{ArmSegment, Contact, PhaseTime, SET_DOWN_MARGIN, arm_target, brake_time, parcel_reference, regrasp_reference};
+use super::reference::{ArmSegment, Contact, PhaseTime, arm_target, brake_time, parcel_reference, regrasp_reference, set_down_depth};
 use super::serde_matrix;
 use super::joint_space::computed_torque;
 use super::observer::ParcelObserver;
@@ -243,7 +243,7 @@ impl Controller {
                 // The fingertips lower the parcel over the release's first half (a quintic, peak
                 // 1.875 d/T): slowly enough that a turned parcel's corner meets the floor gently.
                 let depth = s.segments[0].set_down.max(s.segments[1].set_down);
-                s.timeline.lengthen(Phase::Release, 2.0 * 1.875 * depth / p.schedule.set_down_speed);
+                s.timeline.lengthen(Phase::Release, 2.0 * p.schedule.set_down_time(depth));
             }
             if next == Phase::Retreat && p.schedule.retime_retreat {
                 // The plan timed the retreat from the place pose, but the release leaves each tool
@@ -274,7 +274,7 @@ impl Controller {
         let axis = plan.grasp_axis();
         let set_down = s.grip.set_down_offset(p.schedule.aim_set_down, &axis);
         let reference = match phase {
-            Phase::Regrasp => regrasp_reference(plan, &s.regrasp, since, &s.regrasp.moved, &set_down),
+            Phase::Regrasp => regrasp_reference(plan, &s.regrasp, since, &set_down),
             _ => parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.regrasp.moved, &set_down),
         };
         let m_hat = s.estimator.mass_estimate();
@@ -360,13 +360,12 @@ impl Controller {
             if s.supervisor.failure.is_none()
                 && let Some(shift) = regrasp_shift(&p.schedule, &s.regrasp, turn, lift, p.parcel_size[1])
             {
-                // Down by the lift the braked carry reaches, less the parcel's sag below its
-                // reference, plus the set-down's margin; as slowly as the release sets down.
+                // Down by the parcel's height above its rest, as the release sets down, plus what
+                // the braked carry still lifts its reference; as slowly as the release.
                 let rate = s.carry_clock.rate;
                 let stopped = plan.carry_reference_moved(carry_time + 0.5 * rate * brake_time(rate), &s.regrasp.moved, &set_down);
-                let depth = (stopped.position[2] - reference.position[2]) + (inputs.parcel_position[2] - p.trajectory.pick[2]).max(0.0) + SET_DOWN_MARGIN;
-                let slow = if p.schedule.set_down_speed > 0.0 { 1.875 * depth / p.schedule.set_down_speed } else { 0.0 };
-                let lower_time = plan.durations[4].max(slow);
+                let depth = (stopped.position[2] - reference.position[2]) + set_down_depth(inputs.parcel_position[2], p.trajectory.pick[2]);
+                let lower_time = plan.durations[4].max(p.schedule.set_down_time(depth));
                 s.regrasp = RegraspState { count: s.regrasp.count + 1, shift, carry_time, carry_rate: rate, depth, lower_time, ..s.regrasp };
                 s.timeline.regrasp_from(t, s.regrasp.duration(), &plan.timeline(&s.joint_move));
                 s.carry_clock = CarryClock::default();

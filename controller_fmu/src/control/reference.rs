@@ -30,10 +30,11 @@ pub fn parcel_reference(plan: &Plan, phase: Phase, carry_time: f64, clock: &Carr
 /// The parcel's reference over a regrasp, `since` s into it: the carry's clock, left at carry
 /// time `r.carry_time` and rate `r.carry_rate`, brakes at the governor's [`CLOCK_SLEW`] to a stop;
 /// from there the parcel is lowered straight down by `r.depth` over `r.lower_time` (a quintic),
-/// as the release sets a parcel down, and held there. `start` and `set_down` as for the carry.
-pub fn regrasp_reference(plan: &Plan, r: &RegraspState, since: f64, start: &[f64; 3], set_down: &[f64; 3]) -> ParcelReference {
+/// as the release sets a parcel down, and held there. The path starts `r.moved` from the pick,
+/// `set_down` as for the carry.
+pub fn regrasp_reference(plan: &Plan, r: &RegraspState, since: f64, set_down: &[f64; 3]) -> ParcelReference {
     let (c, dc, ddc) = braked_clock(r.carry_time, r.carry_rate, since);
-    let path = plan.carry_reference_moved(c, start, set_down);
+    let path = plan.carry_reference_moved(c, &r.moved, set_down);
     let (v, a) = (Vector3::from(path.velocity), Vector3::from(path.acceleration));
     let (s, ds, dds) = quintic_time_scaling(since - brake_time(r.carry_rate), r.lower_time);
     let down = Vector3::z() * -r.depth;
@@ -155,7 +156,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             // across it (small angle).
             let tilt = super::grip::across(&axis).cross(&(-push * half)) * contact.grasp_tilt;
             let (mut position, mut velocity, mut acceleration) = match phase {
-                // The regrasp runs the carry back onto the floor and lets go there.
+                // The regrasp brakes the carry, lowers the parcel onto the floor and lets go there.
                 Phase::Carry | Phase::Regrasp => (
                     Vector3::from(reference.position) - push * half + segment.carry_offset + tilt,
                     Vector3::from(reference.velocity),
@@ -251,7 +252,7 @@ mod tests {
     fn a_regrasp_brakes_the_carry_and_lowers_the_parcel_straight_down() {
         let plan = Plan::new(Params::default(), crate::model::IIWA14_URDF).unwrap();
         let r = RegraspState { carry_time: 0.15, carry_rate: 0.8, depth: 0.03, lower_time: 0.5, ..RegraspState::default() };
-        let at = |t| regrasp_reference(&plan, &r, t, &[0.0; 3], &[0.0; 3]);
+        let at = |t| regrasp_reference(&plan, &r, t, &[0.0; 3]);
         let left = plan.carry_reference_moved(0.15, &[0.0; 3], &[0.0; 3]);
         assert_eq!(at(0.0).position, left.position);
         assert!((Vector3::from(at(0.0).velocity) - Vector3::from(left.velocity) * 0.8).norm() < 1e-12, "no step in the velocity");

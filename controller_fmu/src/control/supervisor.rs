@@ -85,7 +85,7 @@ impl Default for Schedule {
             set_down_sag: true,
             max_regrasps: 2,
             // Six times the nominal camera's 1° noise: 4° started regrasps of parcels the spin
-            // loop holds (first 200 `warehouse` episodes without the probe: 86 failures against 76).
+            // loop holds (first 200 `warehouse` episodes, 0.5 s probe: 86 failures against 76).
             regrasp_turn: 6f64.to_radians(),
             regrasp_window: 0.05,
             com_range: 0.25,
@@ -339,6 +339,20 @@ pub struct RegraspState {
     /// How far the last regrasp lowers the parcel (m), and over how long (s).
     pub depth: f64,
     pub lower_time: f64,
+}
+
+impl Schedule {
+    /// How long a set-down of `depth` (m) takes at `set_down_speed`, a quintic peaking at
+    /// 1.875 `depth` / T (s; 0 with the speed off).
+    pub fn set_down_time(&self, depth: f64) -> f64 {
+        if self.set_down_speed > 0.0 { 1.875 * depth / self.set_down_speed } else { 0.0 }
+    }
+
+    /// The most the regrasps can add to an episode (s): each runs the carry back from its first
+    /// few centimetres, lets go, and approaches and squeezes again.
+    pub fn regrasp_allowance(&self) -> f64 {
+        f64::from(self.max_regrasps) * (1.0 + 2.0 * self.release_duration + self.approach_duration + self.squeeze_duration)
+    }
 }
 
 impl RegraspState {
