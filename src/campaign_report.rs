@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 18] = [
+pub const FIXES: [Fix; 19] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -715,6 +715,23 @@ pub const FIXES: [Fix; 18] = [
         ablation: "force_closure.release_x_loop = false",
         ablate: |p| p.force_closure.release_x_loop = false,
         test: "the_release_keeps_placing_the_parcel_along_the_push",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "wrist-shield",
+        class: "Wrists driven through the contact",
+        mode: "velocity_limit",
+        cause: "The wrist (A5–A7) carries only the tool, whose inertia is small, and its spin axis is stiff; a parcel turning or settling between \
+                the fingertips, or a contact letting go, drives it through the contact's friction: as a regrasp let go of its set-down parcel \
+                (replay 37), the squeeze fell from 264 N, A7 accelerated to its datasheet speed in 0.1 s with A5 and A6 turning with it, while its \
+                feedback stayed at −1.4 N·m; the same in the carry, the release and the squeeze after a regrasp (A5)",
+        fix: "A one-sided speed shield: a wrist joint past 80 % of its datasheet speed (`limits.wrist_shield_onset`) is braked with 4 times \
+              (`limits.wrist_shield_gain`) the torque that takes the excess out in one control step on the arm's own inertia, (M̂⁻¹)_jj⁻¹ · excess / h; \
+              the gain is above one because the parcel's inertia, coupled through the contact, is not in the model. A1–A4 are left to the plan \
+              and the governor (braked too, the pre-grasp move left its reference and A6 whipped)",
+        ablation: "limits.wrist_shield_onset = 1.0",
+        ablate: |p| p.limits.wrist_shield_onset = 1.0,
+        test: "a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit",
     },
 ];
 

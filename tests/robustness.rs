@@ -428,3 +428,15 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
 fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() {
     warehouse_saved(&[(7, 5.848), (14, 7.178)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
 }
+
+/// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
+/// between the fingertips, or a contact letting go, drives it through the contact's friction:
+/// episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
+/// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
+/// (`limits.wrist_shield_onset`).
+#[test]
+fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
+    let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
+    warehouse_saved(&[(55, 6.022), (39, 11.385), (137, 9.781)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+}

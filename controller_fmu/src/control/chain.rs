@@ -38,6 +38,38 @@ pub fn joint_space_torques(params: &Params, eval: &ArmEval, start: &SVector<f64,
     ArmTorques::joint_space(computed_torque(&params.joint, &eval.mass_matrix, &eval.bias, &eval.q, &eval.qd, &reference))
 }
 
+/// The wrist joints the speed shield brakes, A5–A7.
+const WRIST: std::ops::Range<usize> = 4..7;
+
+/// The speed shield's torque (joint space, feedback): a wrist joint A5–A7 past
+/// `limits.wrist_shield_onset` of its datasheet speed `velocity` is braked by
+/// `limits.wrist_shield_gain` times the torque that takes the excess out in one step `h` on the
+/// model's own inertia, `(M̂⁻¹)_jj⁻¹ · excess / h`. The wrist carries only the tool, but a parcel
+/// turning or settling between the fingertips, or a contact letting go, drives it through the
+/// contact's friction with an inertia the model does not see, and A7 passed its datasheet speed
+/// within a tenth of a second (hence the gain above one). One-sided: below the onset it is zero.
+/// The joints A1–A4 are left to the plan and the carry's governor: their timed moves ride near
+/// their bounds, and braking them there took the move off its reference (A6 then whipped).
+pub fn wrist_speed_shield(limits: &crate::control::TimingLimits, velocity: &SVector<f64, 7>, eval: &ArmEval, h: f64) -> SVector<f64, 7> {
+    let mut tau = SVector::zeros();
+    if limits.wrist_shield_onset >= 1.0 {
+        return tau;
+    }
+    let excess = |j: usize| eval.qd[j].abs() - limits.wrist_shield_onset * velocity[j];
+    if WRIST.clone().all(|j| excess(j) <= 0.0) {
+        return tau;
+    }
+    let Some(factor) = Cholesky::new(&eval.mass_matrix) else { return tau };
+    for j in WRIST {
+        if excess(j) > 0.0 {
+            // (M̂⁻¹)_jj = |L⁻¹ e_j|².
+            let y = factor.solve_lower(&SVector::<f64, 7>::from_fn(|i, _| f64::from(u8::from(i == j))));
+            tau[j] = -eval.qd[j].signum() * limits.wrist_shield_gain * excess(j) / (y.norm_squared() * h);
+        }
+    }
+    tau
+}
+
 /// Gravity compensation and joint damping: what a failed episode holds the arms with.
 pub fn hold_torques(params: &Params, eval: &ArmEval) -> ArmTorques {
     ArmTorques::joint_space((eval.bias, -(eval.mass_matrix * eval.qd) * params.joint.kd))
@@ -115,6 +147,30 @@ mod tests {
         let state = arm.state(&SVector::from(q));
         let payload = Payload { mass: 0.0, inertia: false, unit_weight: SVector::zeros() };
         ArmEval::new(&state, &SVector::from(qd), None, &payload)
+    }
+
+    /// Below the onset the shield is zero; past it a wrist joint alone is braked so that the
+    /// model's own inertia would lose `gain` times the excess in one step; A1–A4 never.
+    #[test]
+    fn the_speed_shield_brakes_only_a_wrist_joint_past_its_onset() {
+        let limits = crate::control::TimingLimits::default();
+        let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
+        let v = arm.limits().velocity;
+        let q = [0.2, 0.7, 0.0, -1.3, 0.3, 1.0, 0.2];
+        let h = 1.0 / 240.0;
+        let below = eval_at(q, v.map(|l| 0.79 * l).into());
+        assert_eq!(wrist_speed_shield(&limits, &v, &below, h), SVector::<f64, 7>::zeros());
+        // A4 at its full speed and A7 at 90 % of its own: only A7 is braked.
+        let mut qd = [0.0; 7];
+        (qd[3], qd[6]) = (v[3], -0.9 * v[6]);
+        let e = eval_at(q, qd);
+        let tau = wrist_speed_shield(&limits, &v, &e, h);
+        assert!(tau.iter().take(6).all(|&t| t == 0.0) && tau[6] > 0.0, "{tau:?}");
+        let dqd = Cholesky::new(&e.mass_matrix).unwrap().solve(&tau) * h;
+        let excess = (0.9 - limits.wrist_shield_onset) * v[6];
+        assert!((dqd[6] - limits.wrist_shield_gain * excess).abs() < 1e-9 * v[6], "{} {}", dqd[6], limits.wrist_shield_gain * excess);
+        let off = crate::control::TimingLimits { wrist_shield_onset: 1.0, ..limits };
+        assert_eq!(wrist_speed_shield(&off, &v, &e, h), SVector::<f64, 7>::zeros(), "1 switches it off");
     }
 
     #[test]

@@ -13,7 +13,7 @@ use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::arm_eval::{ArmEval, Payload};
-use super::chain::{ArmTorques, hold_torques, task_space_torques};
+use super::chain::{ArmTorques, hold_torques, task_space_torques, wrist_speed_shield};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
 use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
@@ -395,7 +395,10 @@ impl Controller {
             };
             let mut tau = None;
             match torques {
-                Ok(t) => {
+                Ok(mut t) => {
+                    if s.supervisor.phase != Phase::Failed {
+                        t.feedback += wrist_speed_shield(&p.limits, &plan.models[arm].limits().velocity, eval, h);
+                    }
                     // σ_min: fresh when due, held while in task space, 0 outside it.
                     let sigma = match (t.pose_error, t.sigma_min) {
                         (_, Some(v)) => v,

@@ -205,6 +205,8 @@ impl Params {
             ("limits.fastest_velocity_fraction", &[self.limits.fastest_velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_carry_velocity_fraction", &[self.limits.fastest_carry_velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.carry_governor_onset", &[self.limits.carry_governor_onset], Bound::UnitIntervalOpen),
+            ("limits.wrist_shield_onset", &[self.limits.wrist_shield_onset], Bound::UnitIntervalOpen),
+            ("limits.wrist_shield_gain", &[self.limits.wrist_shield_gain], Bound::Positive),
             ("limits.acceleration", &self.limits.acceleration, Bound::Positive),
             ("limits.jerk", &self.limits.jerk, Bound::Positive),
             ("limits.torque_fraction", &[self.limits.torque_fraction], Bound::UnitIntervalOpen),

@@ -65,6 +65,13 @@ pub struct TimingLimits {
     /// Fraction of the datasheet joint velocity above which the carry's clock slows (the speed
     /// governor, [`governor`](super::governor)), in (0, 1]; 1 switches it off.
     pub carry_governor_onset: f64,
+    /// Fraction of the datasheet joint velocity past which a wrist joint (A5–A7) is braked, the
+    /// speed shield ([`wrist_speed_shield`](super::chain::wrist_speed_shield)), in (0, 1]; 1
+    /// switches it off.
+    pub wrist_shield_onset: f64,
+    /// The shield's brake as a multiple of the torque that takes a joint's speed past the onset
+    /// out in one control step on the arm's own inertia (> 0).
+    pub wrist_shield_gain: f64,
     /// Joint acceleration bounds A1…A7 (rad/s²).
     pub acceleration: [f64; 7],
     /// Joint jerk bounds A1…A7 of the joint-space move (rad/s³).
@@ -84,6 +91,10 @@ impl Default for TimingLimits {
             fastest_velocity_fraction: 0.92,
             fastest_carry_velocity_fraction: 0.85,
             carry_governor_onset: 0.97,
+            // The first 400 `warehouse` parcels (seed 1): 135 failures without; with an onset of
+            // 0.8 and gains 0.5, 1, 2, 4, 8: 126, 120, 116, 111, 113; 4 with 0.7 and 0.9: 118, 120.
+            wrist_shield_onset: 0.8,
+            wrist_shield_gain: 4.0,
             acceleration: [8.0, 8.0, 10.0, 10.0, 12.0, 15.0, 15.0],
             jerk: [40.0, 40.0, 50.0, 50.0, 60.0, 75.0, 75.0],
             torque_fraction: 0.8,
