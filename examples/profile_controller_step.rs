@@ -3,9 +3,16 @@
 //!
 //! ```sh
 //! cargo build --release --example profile_controller_step
-//! valgrind --tool=callgrind target/release/examples/profile_controller_step [full7]
+//! valgrind --tool=callgrind --toggle-collect='controller_fmu::control::controller::Controller::step' \
+//!     target/release/examples/profile_controller_step [full7]
 //! callgrind_annotate --inclusive=yes callgrind.out.*
 //! ```
+//!
+//! It prints how many `Controller::step` calls it made (the episode's, those before the carry and
+//! those of the replays): callgrind's `Collected` divided by that is the instructions per step.
+//! Name the function in full: a pattern such as `*Controller*step*` also matches
+//! `Controller::step::{{closure}}` (the arms' model evaluation), and collection, toggled again on
+//! entering it, is off inside it.
 //!
 //! Instruction counts do not depend on what else the machine is doing, unlike wall time.
 
@@ -40,5 +47,11 @@ fn main() {
         }
     }
     let n = repeats * (end - start);
-    eprintln!("{n} carry steps, {:.2} µs per step (wall time)", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+    let wall = t.elapsed().as_secs_f64() / n as f64 * 1e6;
+    let episode = e.samples.len();
+    eprintln!("{n} carry steps, {wall:.2} µs per step (wall time)");
+    eprintln!(
+        "{} Controller::step calls: {episode} in the episode, {start} before the carry, {n} in {repeats} replays of its carry",
+        episode + start + n
+    );
 }

@@ -534,19 +534,28 @@ table 4.4 (off-axis centres of mass, where the parcel slips); the benchmark epis
 "#;
 
 /// What the profile shows, for the report: instruction counts (callgrind, which does not depend
-/// on the machine's load) of `examples/profile_controller_step.rs` at the commit that added it.
+/// on the machine's load) of `examples/profile_controller_step.rs`, measured at the commit named
+/// in the text (the tables above are regenerated; this text is not).
 pub const PROFILE_NOTES: &str = r#"## Where the controller's time goes (callgrind)
 
 Instruction counts do not depend on the machine's load; wall times on a shared 2-core machine
-do. `valgrind --tool=callgrind --toggle-collect='*Controller*step*'
-target/release/examples/profile_controller_step` (the benchmark episode, then its carry
-replayed 20 times; locked A3, full dynamics, adaptive): `callgrind_annotate --tree=caller`
-gives the instructions of the 10 637 `Controller::step` calls of the replay (1 057 before the
-carry, 9 580 in it), ≈ 25 400 per control step for both arms, from ≈ 32 500 before the
-arithmetic was reworked (−22 %; earlier, σ_min at 10 Hz, the bare M's Cholesky out of
-`Arm::state` and no copies through `[0, 1].map` had taken it from ≈ 53 000):
+do. `valgrind --tool=callgrind --toggle-collect='controller_fmu::control::controller::Controller::step'
+target/release/examples/profile_controller_step` runs the benchmark episode (locked A3, full
+dynamics, adaptive), then replays its carry 20 times, and prints how many `Controller::step`
+calls it made: callgrind's `Collected` over that count is the instructions per control step for
+both arms. At commit 3180dad: 18 023 calls (2 106 in the episode, 1 057 before the carry, 14 860
+in the replays of its 743-step carry), 584.5 M instructions, ≈ 32 400 per step.
 
-| change (branch `controller-speed`) | instructions per step |
+Earlier versions of this text said ≈ 25 400 a step, from `--toggle-collect='*Controller*step*'`
+over "10 637 calls". That pattern also matches `Controller::step::{{closure}}`, the arms'
+model evaluation (Coriolis forces, `ArmEval::new`, the payload regressor), and callgrind toggles
+collection off on entering it, so those figures left out ≈ 6 000 instructions a step (and
+added the closures of the episode's own steps, which the pattern's match of `NativeBackend`'s
+`step` turned on). The history below was measured that way, on the branch
+`controller-speed`, before the carry's 1.1 s probe: its steps compare with each other, not with
+the figure above.
+
+| change (history, branch `controller-speed`, old pattern) | instructions per step |
 | --- | --- |
 | start | 32 482 |
 | hybrid law on the hand-written Cholesky (`model::Cholesky`) instead of nalgebra's order (`FixedCholesky`), Λ⁻¹ = YᵀY by its lower triangle | 32 012 |
@@ -557,26 +566,25 @@ arithmetic was reworked (−22 %; earlier, σ_min at 10 Hz, the bare M's Cholesk
 | diagonal body inertias as R D Rᵀ, the parallel-axis term by its upper triangle, the fingertip velocity computed once | 26 388 |
 | `0..j + 1` instead of `0..=j` in the CRBA, T_world_tip as rotation and translation | 25 428 |
 
-| part of `Controller::step` (all its calls in the profile, 282 M) | share of its instructions |
+| part of `Controller::step` (all 18 023 calls at 3180dad, 584.5 M) | share of its instructions |
 | --- | --- |
-| robot model: `Arm::state_into` (FK, J_s, J_b, CRBA M, g) | 49 % (FK alone 29 %, of it `sin_cos` 7 %) |
-| Coriolis forces (RNEA), payload regressor, M̂ and ĝ (`ArmEval::new`) | 4 % |
-| hybrid force/position law (Cholesky of M̂, Y = L⁻¹J_bᵀ, Λ⁻¹ = YᵀY and its Cholesky, P, log, adjoints) | 18 % |
-| the chain around it: the locked-A3 selection, A3's coupling torque, the scatter back | 5 % |
-| estimator | 5 % |
-| σ_min, at 1/24 of the steps | 2.5 % |
-| copies (memcpy) | 1.2 % |
-| supervisor, reference and arm targets, grip, squeeze and push capacity, outputs | the rest |
+| robot model: `Arm::state_into` (FK, J_s, J_b, CRBA M, g) | 39.7 % (FK alone 23.6 %, of it `sin_cos` 5.6 %) |
+| model evaluation (`Controller::step::{{closure}}`): Coriolis forces by RNEA, `ArmEval::new` (M̂, ĝ), payload regressor | 18.5 % (RNEA 14.4 %) |
+| `task_space_torques`: hybrid law (Y = L⁻¹J_bᵀ, Λ⁻¹ = YᵀY and its Cholesky, P, log, adjoints) | 14.4 % |
+| the rest of `task_space_torques`: the locked-A3 selection, M̂'s Cholesky, A3's coupling torque, the scatter back | 4.8 % |
+| σ_min, at 1/24 of the steps | 2.1 % |
+| estimator | 4.7 % |
+| arm targets (`arm_target`) | 3.0 % |
+| supervisor, reference, grip, squeeze and push capacity, outputs, copies (memcpy 1.1 %) | the rest |
 
 The outputs are no longer nalgebra's bit for bit: the factorisations and products sum in
 another order, so torques differ in the last bits, and over a campaign the episodes' trajectories
 drift apart at that scale (the model's tests against the naive reference model in
-`model/reference.rs` hold to the same tolerances). The 3 µs target needs ≈ 12 000 instructions
-a step, half of this. What is left is mostly arithmetic itself: the FK's products are ≈ 2 000
-instructions an arm and the CRBA ≈ 2 200, for about as many floating-point operations (scalar;
-no SIMD on the baseline x86-64 target), the 14 `sin_cos` of a step ≈ 1 600, and the hybrid law
-≈ 2 200 an arm.
-MuJoCo's `mj_step` is ≈ 140 000 instructions per substep (mj_step1 ≈ 83 000: kinematics,
-collision, constraint assembly; mj_step2 ≈ 57 000: the elliptic-cone Newton solve, implicit
-integration).
+`model/reference.rs` hold to the same tolerances). If time went with instructions, the 3 µs
+target would need ≈ 25 500 a step at the 3.81 µs of the bench report of 4b9d685, a fifth less. Per arm and
+step at 3180dad: the FK ≈ 3 800 instructions (its 7 `sin_cos` ≈ 900), the CRBA and g ≈ 2 600,
+the RNEA for c ≈ 2 300, the hybrid law ≈ 2 300 (scalar; no SIMD on the baseline x86-64 target).
+MuJoCo's `mj_step` is ≈ 132 000 instructions per substep of the benchmark episode (mj_step1
+≈ 79 000: kinematics, collision, constraint assembly; mj_step2 ≈ 54 000: the elliptic-cone
+Newton solve, implicit integration).
 "#;
