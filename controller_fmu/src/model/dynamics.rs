@@ -231,7 +231,9 @@ impl<const N: usize> Arm<N> {
     }
 
     /// Body i's spatial momentum in {s} for a twist V = [ω; v] of its frame:
-    /// `[I ω + c × p; p]`, `p = m (v + ω × c)`.
+    /// `[I ω + c × p; p]`, `p = m (v + ω × c)`. Inlined: called twice per joint in the RNEA,
+    /// and as a call it was a third of the Coriolis forces' cost.
+    #[inline(always)]
     fn momentum(&self, state: &ModelState<N>, i: usize, twist: &Vector6<f64>) -> Vector6<f64> {
         let c = state.kinematics.link_com[i];
         let w = angular(twist);
