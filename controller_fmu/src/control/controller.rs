@@ -339,8 +339,8 @@ impl Controller {
                 x: Vector3::from(inputs.parcel_position).dot(&axis),
                 v: parcel_v_along,
                 a_desired,
-                push_capacity: [0, 1].map(|arm| evals[arm].push_capacity(&plan.push[arm], &plan.bounds.torque)),
             },
+            || [0, 1].map(|arm| evals[arm].push_capacity(&plan.push[arm], &plan.bounds.torque)),
         );
 
         // Estimator and the carry's checks.

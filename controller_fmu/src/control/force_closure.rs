@@ -241,8 +241,6 @@ pub struct SqueezeDemand {
     pub v: f64,
     /// Desired parcel acceleration along x (m/s²).
     pub a_desired: f64,
-    /// The most each arm can push inside its torque bound (N), [`ArmEval::push_capacity`](super::arm_eval::ArmEval::push_capacity).
-    pub push_capacity: [f64; 2],
 }
 
 /// The mass eq. 3.4 sizes the squeeze for: the fixed squeeze mass, or with
@@ -259,8 +257,10 @@ pub fn squeeze_mass(choice: SqueezeMass, fixed: f64, margin: f64, carrying: bool
 /// (its torsional analogue) and what slip asked for, the last two until release; it ramps up
 /// over the first half of the squeeze phase and down over the release; the x loop (eq. 3.6)
 /// runs during the carry and, with `release_x_loop`, the release; the split keeps either arm
-/// from pulling (eqs. 3.7–3.8).
-pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
+/// from pulling (eqs. 3.7–3.8). `push_capacity`: the most each arm can push inside its torque
+/// bound (N), [`ArmEval::push_capacity`](super::arm_eval::ArmEval::push_capacity), called only
+/// when the squeeze is not zero.
+pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand, push_capacity: impl FnOnce() -> [f64; 2]) -> Squeeze {
     let internal = match d.phase {
         Phase::Carry | Phase::Regrasp | Phase::Release => d.eq34.max(torsional_internal_force(p, d.moment_demand)).max(d.slip_force),
         _ => d.eq34,
@@ -275,8 +275,15 @@ pub fn squeeze_and_push(p: &ForceClosureParams, d: &SqueezeDemand) -> Squeeze {
     let ramp = squeeze_ramp(d.phase, d.since, d.phase_duration);
     let (internal, external) = (internal * ramp, external * ramp);
     // No more squeeze than both arms can push with the x force on top: past it a joint saturates.
-    let half = (d.push_capacity[0] - external.max(0.0)).min(d.push_capacity[1] - (-external).max(0.0));
-    let internal = internal.min(2.0 * half.max(0.0));
+    // The bound is 0 or more, so a squeeze of +0 (every phase but the squeeze's, the carry, the
+    // regrasp and the release) stays +0 without it, and the capacities are not computed.
+    let internal = if internal.to_bits() == 0 {
+        internal
+    } else {
+        let capacity = push_capacity();
+        let half = (capacity[0] - external.max(0.0)).min(capacity[1] - (-external).max(0.0));
+        internal.min(2.0 * half.max(0.0))
+    };
     Squeeze { internal, external, push: split_push_forces(internal, external) }
 }
 
@@ -413,23 +420,23 @@ mod tests {
             x: 0.0,
             v: 0.0,
             a_desired: 0.0,
-            push_capacity: [f64::INFINITY; 2],
         };
-        let s = squeeze_and_push(&p, &d);
+        let free = || [f64::INFINITY; 2];
+        let s = squeeze_and_push(&p, &d, free);
         assert!((s.internal - 75.0).abs() < 1e-12 && s.external == 0.0, "{s:?}");
-        let carry = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, ..d });
+        let carry = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, ..d }, free);
         assert!((carry.internal - torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{carry:?}");
         assert!((carry.external - 5.0 * 500.0 * 0.01).abs() < 1e-12);
         assert!((carry.push[0] - carry.push[1] - carry.external).abs() < 1e-12);
-        let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d });
+        let release = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d }, free);
         assert!((release.internal - 0.5 * torsional_internal_force(&p, 3.0)).abs() < 1e-12, "{release:?}");
         // The x loop runs on through the release, faded with the squeeze.
         assert!((release.external - 0.5 * carry.external).abs() < 1e-12, "{release:?}");
         let unheld = ForceClosureParams { release_x_loop: false, ..p };
-        assert_eq!(squeeze_and_push(&unheld, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d }).external, 0.0);
-        assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }).push, [0.0; 2]);
+        assert_eq!(squeeze_and_push(&unheld, &SqueezeDemand { phase: Phase::Release, since: 0.5, ..d }, free).external, 0.0);
+        assert_eq!(squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Retreat, ..d }, free).push, [0.0; 2]);
         // An arm that can push 100 N with the x force's 25 N on it leaves 75 N each: 150 N of squeeze.
-        let capped = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, push_capacity: [100.0, 400.0], ..d });
+        let capped = squeeze_and_push(&p, &SqueezeDemand { phase: Phase::Carry, ..d }, || [100.0, 400.0]);
         assert!((capped.internal - 150.0).abs() < 1e-12 && (capped.push[0] - 100.0).abs() < 1e-12, "{capped:?}");
         // The share held is continuous from the carry into the release and gone at its end.
         assert_eq!((squeeze_ramp(Phase::Carry, 9.0, 2.0), squeeze_ramp(Phase::Release, 0.0, 0.4)), (1.0, 1.0));
