@@ -298,6 +298,7 @@ impl<const N: usize> Arm<N> {
     /// `c(θ, θ̇)`, the Coriolis and centrifugal torques (dropped by the thesis, eq. 3.19; add them
     /// at the caller to keep them): inverse dynamics at θ̈ = 0 without gravity, whose terms are
     /// left out rather than computed as zeros.
+    #[inline(never)]
     pub fn coriolis_forces(&self, state: &ModelState<N>, theta_dot: &SVector<f64, N>) -> SVector<f64, N> {
         self.newton_euler(state, theta_dot, None, None)
     }
