@@ -544,7 +544,10 @@ target/release/examples/profile_controller_step` runs the benchmark episode (loc
 dynamics, adaptive), then replays its carry 20 times, and prints how many `Controller::step`
 calls it made: callgrind's `Collected` over that count is the instructions per control step for
 both arms. At commit 3180dad: 18 023 calls (2 106 in the episode, 1 057 before the carry, 14 860
-in the replays of its 743-step carry), 584.5 M instructions, ≈ 32 400 per step.
+in the replays of its 743-step carry), 584.5 M instructions, ≈ 32 400 per step. At a3aa976
+(`Arm::momentum` inlined, `Arm::coriolis_forces` out of line, no push capacities outside the
+squeeze, all bit-identical): 572.3 M, ≈ 31 750 per step (the episode's steps ≈ 29 800, the
+carry's ≈ 32 000).
 
 Earlier versions of this text said ≈ 25 400 a step, from `--toggle-collect='*Controller*step*'`
 over "10 637 calls". That pattern also matches `Controller::step::{{closure}}`, the arms'
@@ -568,22 +571,25 @@ the figure above.
 
 | part of `Controller::step` (all 18 023 calls at 3180dad, 584.5 M) | share of its instructions |
 | --- | --- |
-| robot model: `Arm::state_into` (FK, J_s, J_b, CRBA M, g) | 39.7 % (FK alone 23.6 %, of it `sin_cos` 5.6 %) |
+| robot model: `Arm::state_into` (FK, J_s, J_b, CRBA M, g) | 39.3 % (FK alone 18.8 %, of it `sin_cos` 3.8 %) |
 | model evaluation (`Controller::step::{{closure}}`): Coriolis forces by RNEA, `ArmEval::new` (M̂, ĝ), payload regressor | 18.5 % (RNEA 14.4 %) |
 | `task_space_torques`: hybrid law (Y = L⁻¹J_bᵀ, Λ⁻¹ = YᵀY and its Cholesky, P, log, adjoints) | 14.4 % |
 | the rest of `task_space_torques`: the locked-A3 selection, M̂'s Cholesky, A3's coupling torque, the scatter back | 4.8 % |
 | σ_min, at 1/24 of the steps | 2.1 % |
 | estimator | 4.7 % |
 | arm targets (`arm_target`) | 3.0 % |
-| supervisor, reference, grip, squeeze and push capacity, outputs, copies (memcpy 1.1 %) | the rest |
+| push capacity (`ArmEval::push_capacity`) | 1.6 % |
+| the timing at phase changes (`Plan::joint_move`, `Plan::retreat_min_duration`, their IK) | 1.0 % |
+| supervisor, reference, grip, squeeze, outputs, copies (memcpy 1.1 %) | the rest |
 
 The outputs are no longer nalgebra's bit for bit: the factorisations and products sum in
 another order, so torques differ in the last bits, and over a campaign the episodes' trajectories
 drift apart at that scale (the model's tests against the naive reference model in
 `model/reference.rs` hold to the same tolerances). If time went with instructions, the 3 µs
 target would need ≈ 25 500 a step at the 3.81 µs of the bench report of 4b9d685, a fifth less. Per arm and
-step at 3180dad: the FK ≈ 3 800 instructions (its 7 `sin_cos` ≈ 900), the CRBA and g ≈ 2 600,
-the RNEA for c ≈ 2 300, the hybrid law ≈ 2 300 (scalar; no SIMD on the baseline x86-64 target).
+step at 3180dad: the FK ≈ 3 000 instructions (its 7 `sin_cos` ≈ 610), the CRBA and g ≈ 3 300,
+the RNEA for c ≈ 2 300 (2 150 at a3aa976), the hybrid law ≈ 2 500 with its `log_se3` and
+Cholesky of Λ⁻¹ (scalar; no SIMD on the baseline x86-64 target).
 MuJoCo's `mj_step` is ≈ 132 000 instructions per substep of the benchmark episode (mj_step1
 ≈ 79 000: kinematics, collision, constraint assembly; mj_step2 ≈ 54 000: the elliptic-cone
 Newton solve, implicit integration).
