@@ -727,8 +727,9 @@ pub const FIXES: [Fix; 19] = [
                 feedback stayed at −1.4 N·m; the same in the carry, the release and the squeeze after a regrasp (A5)",
         fix: "A one-sided speed shield: a wrist joint past 80 % of its datasheet speed (`limits.wrist_shield_onset`) is braked with 4 times \
               (`limits.wrist_shield_gain`) the torque that takes the excess out in one control step on the arm's own inertia, (M̂⁻¹)_jj⁻¹ · excess / h; \
-              the gain is above one because the parcel's inertia, coupled through the contact, is not in the model. A1–A4 are left to the plan \
-              and the governor (braked too, the pre-grasp move left its reference and A6 whipped)",
+              the gain is above one because the parcel's inertia, coupled through the contact, is not in the model. Only from the squeeze \
+              to the release: in the free moves, timed up to 92 % of the datasheet speeds, the brake made A7 chatter past its limit (6 pre-grasp \
+              stops in 2 000). A1–A4 are left to the plan and the governor (braked too, the pre-grasp move left its reference and A6 whipped)",
         ablation: "limits.wrist_shield_onset = 1.0",
         ablate: |p| p.limits.wrist_shield_onset = 1.0,
         test: "a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit",

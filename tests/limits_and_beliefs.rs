@@ -62,7 +62,12 @@ fn a_joint_past_its_velocity_limit_stops_the_episode_under_enforce_only() {
     assert!(enforce.samples[enforce.samples.len() - 2].sensors.qd[0][0].abs() <= limit);
     assert!(stop.time_s < short_scenario().duration() - 0.1, "stopped at {} s", stop.time_s);
 
-    let report = run(&Scenario { limits: LimitMode::Report, ..short_scenario() }, true);
+    // Without the wrist's speed shield: braking the whipped wrist as the arm recovers moves
+    // this 0.1 s carry enough that the parcel slips (32.8 mm at 3.50 s), and this test is about
+    // the limit modes, not that recovery.
+    let mut unshielded = Scenario { limits: LimitMode::Report, ..short_scenario() };
+    unshielded.controller.limits.wrist_shield_onset = 1.0;
+    let report = run(&unshielded, true);
     let r = &report.summary;
     // Reported, not enforced: the episode runs on; the cell's criterion still fails it on the
     // overspeed (issue 20), the thesis's does not.

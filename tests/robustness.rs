@@ -232,12 +232,13 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// datasheet speed. Now the estimate turns with the tools between samples (28 stopped) and the
 /// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
 /// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction; 68 and 101
-/// since the carry starts with the regrasp's probe).
+/// since the carry starts with the regrasp's probe; 244 and 290, the only 2 of the first 300
+/// stopped so, since the wrist's speed shield).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
-    for (index, mass) in [(68, 3.412), (101, 2.532)] {
+    for (index, mass) in [(244, 7.756), (290, 6.458)] {
         // The set-down and the turn counted as slip save some too: pinned without them.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.perception.turn_time_constant = c.perception.filter_time_constant;
@@ -400,22 +401,22 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 }
 
 /// The master's grace past the planned end. A turned parcel's set-down lengthens the release
-/// (episode 287 of `warehouse` without regrasps: 1.8 s, the parcel turned 15°), the retreat
-/// follows, and at 3 s of grace the episode was cut off still retreating and counted
-/// `incomplete`; it now runs to its end and is judged there (missed by 5 cm: the parcel levelled
-/// off the place; with the regrasp it is placed). Each regrasp lengthens the episode too, by what
-/// the master allows on top (episode 1712: two regrasps, 16.3 s, placed).
+/// and the retreat follows; at 3 s of grace an episode was cut off still retreating and counted
+/// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
+/// changed its carry). An episode now runs to its end and is judged there: episode 97 without
+/// regrasps, 7.9 s against the first 300's median 5.9 s, is placed. Each regrasp lengthens the
+/// episode too, by what the master allows on top (episode 485: two regrasps, 17.6 s, placed).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    let draw = envelope.draw(1, 287);
-    assert!((draw.mass_kg - 1.394).abs() < 1e-3, "episode 287 draws {} kg", draw.mass_kg);
+    let draw = envelope.draw(1, 97);
+    assert!((draw.mass_kg - 3.962).abs() < 1e-3, "episode 97 draws {} kg", draw.mass_kg);
     let mut sc = envelope.scenario(&draw);
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
-    assert_eq!(s.failure.as_deref(), Some("missed_target"), "{:?}", s.failure_detail);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 1712))).expect("runs").summary;
-    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 16.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
+    assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 485))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 17.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the

@@ -49,7 +49,8 @@ const WRIST: std::ops::Range<usize> = 4..7;
 /// contact's friction with an inertia the model does not see, and A7 passed its datasheet speed
 /// within a tenth of a second (hence the gain above one). One-sided: below the onset it is zero.
 /// The joints A1–A4 are left to the plan and the carry's governor: their timed moves ride near
-/// their bounds, and braking them there took the move off its reference (A6 then whipped).
+/// their bounds, and braking them there took the move off its reference (A6 then whipped). The
+/// controller applies it only while the fingertips touch the parcel.
 pub fn wrist_speed_shield(limits: &crate::control::TimingLimits, velocity: &SVector<f64, 7>, eval: &ArmEval, h: f64) -> SVector<f64, 7> {
     let mut tau = SVector::zeros();
     if limits.wrist_shield_onset >= 1.0 {

@@ -396,7 +396,9 @@ impl Controller {
             let mut tau = None;
             match torques {
                 Ok(mut t) => {
-                    if s.supervisor.phase != Phase::Failed {
+                    // Only while the fingertips touch the parcel: the free moves are timed inside
+                    // the limits, and braking a wrist joint timed past the onset there made it chatter.
+                    if matches!(s.supervisor.phase, Phase::Squeeze | Phase::Carry | Phase::Regrasp | Phase::Release) {
                         t.feedback += wrist_speed_shield(&p.limits, &plan.models[arm].limits().velocity, eval, h);
                     }
                     // σ_min: fresh when due, held while in task space, 0 outside it.
