@@ -333,16 +333,17 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// (`force_closure.turn_onset`, `turn_speed`).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    warehouse_saved(&[(58, 6.544), (192, 6.988)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
+    // 58 too until the wrist's speed shield saved it without the fix.
+    warehouse_saved(&[(192, 6.988)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
 /// floor levels by pivoting on that edge, which stays where it landed: its centre moves by
 /// `½s_z sin θ` along y (episode 97: 19.0 mm short of the place in y, 0.29 m tall, turned by
-/// 9°; pinned now on 26 and 62). The carry now ends that much short of the place (`schedule.aim_set_down`).
+/// 9°; pinned now on 26 and 92). The carry now ends that much short of the place (`schedule.aim_set_down`).
 #[test]
 fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
-    warehouse_saved(&[(26, 11.019), (62, 7.510)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+    warehouse_saved(&[(26, 11.019), (92, 4.036)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
