@@ -47,7 +47,9 @@ const WRIST: std::ops::Range<usize> = 4..7;
 /// model's own inertia, `(M̂⁻¹)_jj⁻¹ · excess / h`. The wrist carries only the tool, but a parcel
 /// turning or settling between the fingertips, or a contact letting go, drives it through the
 /// contact's friction with an inertia the model does not see, and A7 passed its datasheet speed
-/// within a tenth of a second (hence the gain above one). One-sided: below the onset it is zero.
+/// within a tenth of a second (hence the gain above one; where the real inertia is the model's,
+/// the one-step-delayed brake overshoots past a gain of one, as in docs/pybullet.md's 960 Hz
+/// table). One-sided: below the onset it is zero.
 /// The joints A1–A4 are left to the plan and the carry's governor: their timed moves ride near
 /// their bounds, and braking them there took the move off its reference (A6 then whipped). The
 /// controller applies it only while the fingertips touch the parcel.
