@@ -66,7 +66,7 @@ pub fn wrist_speed_shield(limits: &crate::control::TimingLimits, velocity: &SVec
     for j in WRIST {
         if excess(j) > 0.0 {
             // (M̂⁻¹)_jj = |L⁻¹ e_j|².
-            let y = factor.solve_lower(&SVector::<f64, 7>::from_fn(|i, _| f64::from(u8::from(i == j))));
+            let y = factor.solve_lower(&SVector::<f64, 7>::ith(j, 1.0));
             tau[j] = -eval.qd[j].signum() * limits.wrist_shield_gain * excess(j) / (y.norm_squared() * h);
         }
     }
