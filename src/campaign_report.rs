@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 19] = [
+pub const FIXES: [Fix; 21] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -576,7 +576,7 @@ pub const FIXES: [Fix; 19] = [
         mode: "velocity_limit",
         cause: "TOPP-RA rides the velocity bound from the lift on; a parcel still settling between the fingertips disturbs the tracking, and A4 overshot \
                 the reference's 92 % of its datasheet speed by more than 8 %",
-        fix: "The `fastest` carry is timed for 85 % of the datasheet speeds (`limits.fastest_carry_velocity_fraction`), the other moves keep 92 %",
+        fix: "The `fastest` carry is timed for 70 % of the datasheet speeds (`limits.fastest_carry_velocity_fraction`; 85 % until the carry-acceleration fix), the other moves keep 92 %",
         ablation: "limits.fastest_carry_velocity_fraction = 0.92",
         ablate: |p| p.limits.fastest_carry_velocity_fraction = p.limits.fastest_velocity_fraction,
         test: "a_fastest_carry_keeps_a_margin_for_the_tracking",
@@ -733,6 +733,38 @@ pub const FIXES: [Fix; 19] = [
         ablation: "limits.wrist_shield_onset = 1.0",
         ablate: |p| p.limits.wrist_shield_onset = 1.0,
         test: "a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "carry-acceleration",
+        class: "Heavy parcels set down past the place",
+        mode: "missed_target",
+        cause: "TOPP-RA timed the `fastest` carry at the joints' full acceleration bounds; with a heavy parcel the fingertips lagged the \
+                reference by up to 13 mm in its middle and overshot its end: in replay 399 (10.3 kg) their midpoint ran 8.5 mm past the \
+                place in y 0.1 s into the release, where the parcel touched the floor, and it came to rest 18.6 mm off; 127 of the 188 \
+                misses were y-dominant, at a median 10.4 mm against the 10 mm bound",
+        fix: "The `fastest` carry is timed for 40 % of the joints' acceleration bounds (`limits.fastest_carry_acceleration_fraction`) and \
+              70 % of their datasheet speeds (`limits.fastest_carry_velocity_fraction`, 85 % before). All 2 000 `warehouse` parcels, the \
+              other moves at the whole bounds: 635 failures with the carry at (85 %, 100 %) of (speed, acceleration), 590 at (70 %, 100 %), \
+              518 at (70 %, 60 %), 510 at (70 %, 50 %), 491 at (70 %, 40 %), 513 at (60 %, 60 %)",
+        ablation: "limits.fastest_carry_acceleration_fraction = 1.0",
+        ablate: |p| p.limits.fastest_carry_acceleration_fraction = 1.0,
+        test: "a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "fastest-acceleration",
+        class: "Fastest moves at the whole acceleration bounds",
+        mode: "velocity_limit",
+        cause: "Measured, not explained: with the carry at (70 %, 60 %), timing the approach alone for 60 % of the acceleration bounds took \
+                the 2 000 `warehouse` failures from 518 to 475 (regrasp A7 stops 98 to 86, carry A4 33 to 21), the joint-space move alone \
+                to 505, the retreat alone to 507. In replays 109 and 165 the approach is 8-10 % longer and the contact's first normal \
+                force and the parcel's displacement in the squeeze are the same; after a regrasp the approach starts from where its \
+                set-down left the tools",
+        fix: "Every `fastest` move is timed for 60 % of the acceleration bounds (`limits.fastest_acceleration_fraction`), the carry for its own",
+        ablation: "limits.fastest_acceleration_fraction = 1.0",
+        ablate: |p| p.limits.fastest_acceleration_fraction = 1.0,
+        test: "the_fastest_moves_keep_a_margin_below_the_acceleration_bounds",
     },
 ];
 

@@ -254,11 +254,12 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 /// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (A1 at 1.009× and A4
 /// at 1.003× in `thesis` episodes 290 and 345 when the prior came). Since the carry starts with the
 /// regrasp's slow probe lift no `thesis` episode of the first 400 needs it; in `warehouse`,
-/// episodes 30 and 50 (7.9 and 7.7 kg) still do, with the governor off.
+/// episode 142 (6.3 kg, the only one of the first 400) still does, with the governor off (30 and
+/// 50 until the `fastest` timing's acceleration margins; 30 now stops in the carry even so).
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(30, 7.946), (50, 7.694)] {
+    for (index, mass) in [(142, 6.260)] {
         // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.estimator.prior_mass_kg = 0.0;
@@ -305,25 +306,25 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
     }
 }
 
-/// The carry's speed governor. The plan times the `fastest` carry for 85 % of the datasheet
+/// The carry's speed governor. The plan times the `fastest` carry for 70 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (then 44, 206, 248; pinned now on 13, 15, 73). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 341, the only one of the first 400 it saves since the carry's acceleration margin). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(13, 6.416), (15, 2.510), (73, 2.751)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(341, 6.451)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
 /// its level bottom, and its low corner met the floor while the carry still brought it down and
 /// sideways: the floor turned it back against the torsional friction, whose impulse spun the
 /// tools (episode 33 when the fix came: both A7 from 0.3 to 1.8 and 2.6 rad/s within one control
-/// step, the low corner at the floor; pinned now on 26 and 66). Now the carry ends with that corner above the floor and the release
+/// step, the low corner at the floor; pinned now on 3 and 66). Now the carry ends with that corner above the floor and the release
 /// lowers the parcel at most at `schedule.set_down_speed`.
 #[test]
 fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
-    warehouse_saved(&[(26, 11.019), (66, 4.226)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(3, 7.035), (66, 4.226)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
@@ -333,27 +334,28 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// (`force_closure.turn_onset`, `turn_speed`).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    // 58 too until the wrist's speed shield saved it without the fix.
-    warehouse_saved(&[(192, 6.988)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
+    // 58 too until the wrist's speed shield saved it without the fix, 192 until the carry's
+    // acceleration margin; of episodes 400..1200 it now saves 12 and loses 17.
+    warehouse_saved(&[(880, 11.469), (929, 8.216)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
 /// floor levels by pivoting on that edge, which stays where it landed: its centre moves by
 /// `½s_z sin θ` along y (episode 97: 19.0 mm short of the place in y, 0.29 m tall, turned by
-/// 9°; pinned now on 26 and 92). The carry now ends that much short of the place (`schedule.aim_set_down`).
+/// 9°; pinned now on 33 and 92). The carry now ends that much short of the place (`schedule.aim_set_down`).
 #[test]
 fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
-    warehouse_saved(&[(26, 11.019), (92, 4.036)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+    warehouse_saved(&[(33, 2.412), (92, 4.036)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
 }
 
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 135
-/// and 141). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141
+/// and 10). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(135, 7.703), (141, 10.884)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(141, 10.884), (10, 8.158)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
@@ -364,8 +366,9 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 /// alone (`force_closure.torsion_from_hold`).
 #[test]
 fn a_turn_rate_spike_does_not_latch_the_squeeze() {
-    // With the regrasp's probe it saves one of the first 400 (docs/campaign.md).
-    warehouse_saved(&[(140, 3.974)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
+    // Of the first 400 it saves one and loses two since the carry's acceleration margin
+    // (docs/campaign.md).
+    warehouse_saved(&[(205, 9.866)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -374,7 +377,7 @@ fn a_turn_rate_spike_does_not_latch_the_squeeze() {
 /// the yaw perception sees (`grasp_along_yaw`).
 #[test]
 fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
-    warehouse_saved(&[(51, 3.198), (178, 1.994)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
+    warehouse_saved(&[(178, 1.994), (12, 8.671)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
 }
 
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
@@ -386,17 +389,17 @@ fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
 #[test]
 fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
     // (Pinned on `thesis` 1963 and 1208 too until the regrasp's probe changed their carries.)
-    warehouse_saved(&[(91, 2.955), (186, 8.182)], |c| c.hybrid.a3_hold_ratio = 0.0, |s| stopped_in_the_carry(s, &["A1"]));
+    warehouse_saved(&[(91, 2.955), (6, 6.326)], |c| c.hybrid.a3_hold_ratio = 0.0, |s| stopped_in_the_carry(s, &["A1"]));
 }
 
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 138). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 13). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(129, 9.263), (138, 5.637)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(129, 9.263), (13, 6.416)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -406,7 +409,8 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 /// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
 /// changed its carry). An episode now runs to its end and is judged there: episode 97 without
 /// regrasps, 7.9 s against the first 300's median 5.9 s, is placed. Each regrasp lengthens the
-/// episode too, by what the master allows on top (episode 485: two regrasps, 17.6 s, placed).
+/// episode too, by what the master allows on top (episode 435: two regrasps, 16.5 s, placed; 485 until the `fastest` timing's acceleration
+/// margins).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
@@ -416,29 +420,49 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
     assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 485))).expect("runs").summary;
-    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 17.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 435))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 16.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
 /// fingertips as the carry lifts it: torsional friction does not hold m g |dy| (episode 7:
-/// 5.8 kg; 14: 7.2 kg, 224 and 382 N of squeeze at the world's μ_t), and the turning parcel
+/// 5.8 kg; 14: 7.2 kg, 224 and 382 N of squeeze at the world's μ_t; pinned now on 14 and 15), and the turning parcel
 /// spun a tool (A7 in the carry). The carry now starts with a slow probe lift; a parcel that
 /// turns in it is set down and grasped again shifted toward the side it turned down to
 /// (`schedule.max_regrasps`).
 #[test]
 fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() {
-    warehouse_saved(&[(7, 5.848), (14, 7.178)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(14, 7.178), (15, 2.510)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 32, 78 and 83) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(55, 6.022), (39, 11.385), (137, 9.781)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(32, 6.920), (78, 8.447), (83, 5.919)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+}
+
+/// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
+/// bounds; with a heavy parcel the fingertips lag the reference by up to 13 mm in the carry and
+/// overshoot its end, and the release sets the parcel down where they are: 11.4 kg (266) and
+/// 10.3 kg (154) came to rest 16.9 and 13.0 mm past the place in y. Timed for 40 % of the bounds
+/// (`limits.fastest_carry_acceleration_fraction`) they are placed within 7 mm.
+#[test]
+fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
+    warehouse_saved(&[(266, 11.391), (154, 10.270)], |p| p.limits.fastest_carry_acceleration_fraction = 1.0, |s| missed_by(s, 1, 0.010));
+}
+
+/// The `fastest` moves' acceleration, measured rather than explained (docs/campaign.md): with
+/// every move but the carry at the whole acceleration bounds, the regrasps of 11.3 kg (21) and
+/// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed; at 60 % of them
+/// (`limits.fastest_acceleration_fraction`) both are placed.
+#[test]
+fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
+    let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
+    warehouse_saved(&[(21, 11.286), (49, 10.188)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
 }

@@ -45,7 +45,7 @@ fn the_default_parcel_succeeds_at_the_thesis_duration_inside_the_velocity_limits
 }
 
 #[test]
-fn fastest_picks_the_default_parcel_in_about_five_seconds_inside_every_limit() {
+fn fastest_picks_the_default_parcel_in_under_six_seconds_inside_every_limit() {
     let e = run(&scenario(0.2, 2.0, TimingMode::Fastest));
     let s = &e.summary;
     assert!(s.success && s.velocity_stop.is_none(), "{s:#?}");
@@ -55,9 +55,10 @@ fn fastest_picks_the_default_parcel_in_about_five_seconds_inside_every_limit() {
     // 4.087 s with the carry timed for 85 % of the datasheet speeds instead of 92 %
     // (`limits.fastest_carry_velocity_fraction`), which took the `fastest` carries that stop at
     // a velocity limit from 19.5 % of 200 `thesis` parcels to 5 %; 5.187 s with the regrasp's
-    // probe lift (1.1 s) at the carry's start.
-    assert!(cycle <= 5.19, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
-    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 5.19);
+    // probe lift (1.1 s) at the carry's start; 5.658 s with the carry at 70 % of the speeds and
+    // 40 % of the acceleration bounds, the other moves at 60 % (`warehouse`: 635 -> 447 failures).
+    assert!(cycle <= 5.66, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
+    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 5.66);
     assert!(velocity_ratio(&e) < 1.0 && !s.torque_limit_exceeded, "{:?} {:?}", s.max_joint_velocity_rad_s, s.max_joint_torque_nm);
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "{:?}", s.torque_saturated_s);
     let tau = torque_limits();

@@ -204,6 +204,8 @@ impl Params {
             ("limits.velocity_fraction", &[self.limits.velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_velocity_fraction", &[self.limits.fastest_velocity_fraction], Bound::UnitIntervalOpen),
             ("limits.fastest_carry_velocity_fraction", &[self.limits.fastest_carry_velocity_fraction], Bound::UnitIntervalOpen),
+            ("limits.fastest_acceleration_fraction", &[self.limits.fastest_acceleration_fraction], Bound::UnitIntervalOpen),
+            ("limits.fastest_carry_acceleration_fraction", &[self.limits.fastest_carry_acceleration_fraction], Bound::UnitIntervalOpen),
             ("limits.carry_governor_onset", &[self.limits.carry_governor_onset], Bound::UnitIntervalOpen),
             ("limits.wrist_shield_onset", &[self.limits.wrist_shield_onset], Bound::UnitIntervalOpen),
             ("limits.wrist_shield_gain", &[self.limits.wrist_shield_gain], Bound::Positive),

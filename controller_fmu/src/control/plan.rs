@@ -299,7 +299,11 @@ impl Plan {
             }
             TimingMode::Fastest => {
                 let points = [paths[0].carry_points, paths[1].carry_points];
-                let limits = TimingLimits { fastest_velocity_fraction: p.limits.fastest_carry_velocity_fraction, ..p.limits };
+                let limits = TimingLimits {
+                    fastest_velocity_fraction: p.limits.fastest_carry_velocity_fraction,
+                    fastest_acceleration_fraction: p.limits.fastest_carry_acceleration_fraction,
+                    ..p.limits
+                };
                 let bounds = JointBounds::new(&self.models[0], &limits, TimingMode::Fastest);
                 let profile = time_optimal_profile(&p, &points, &bounds, friction).map_err(|e| ParamError::Unreachable {
                     parameter: "trajectory.timing",

@@ -62,6 +62,12 @@ pub struct TimingLimits {
     /// between the fingertips disturbs most: over 200 `thesis` parcels in `fastest` timing (seed
     /// 1, the estimate's prior 4 kg) 19.5 % stopped at a velocity limit with 0.92, 5 % with 0.85.
     pub fastest_carry_velocity_fraction: f64,
+    /// Fraction of `acceleration` the `fastest` timing's moves may use: at the whole bounds the
+    /// approach's tracking overshoots into the contact before the squeeze.
+    pub fastest_acceleration_fraction: f64,
+    /// The same for the `fastest` carry: at the whole bounds the fingertips overshot the carry's
+    /// end by up to a centimetre with a heavy parcel and set it down there.
+    pub fastest_carry_acceleration_fraction: f64,
     /// Fraction of the datasheet joint velocity above which the carry's clock slows (the speed
     /// governor, [`governor`](super::governor)), in (0, 1]; 1 switches it off.
     pub carry_governor_onset: f64,
@@ -89,7 +95,13 @@ impl Default for TimingLimits {
         Self {
             velocity_fraction: 0.95,
             fastest_velocity_fraction: 0.92,
-            fastest_carry_velocity_fraction: 0.85,
+            // The 2000 `warehouse` parcels (seed 1), with the other moves at the whole acceleration
+            // bounds: 635 failures with the carry at (0.85, 1), 590 at (0.7, 1), 518 at (0.7, 0.6),
+            // 510 at (0.7, 0.5), 491 at (0.7, 0.4), 513 at (0.6, 0.6) (velocity, acceleration).
+            fastest_carry_velocity_fraction: 0.7,
+            // With the carry at (0.7, 0.6), the approach alone at 0.6 of the bounds: 475.
+            fastest_acceleration_fraction: 0.6,
+            fastest_carry_acceleration_fraction: 0.4,
             carry_governor_onset: 0.97,
             // The first 400 `warehouse` parcels (seed 1): 135 failures without; with an onset of
             // 0.8 and gains 0.5, 1, 2, 4, 8: 126, 120, 116, 111, 113; 4 with 0.7 and 0.9: 118, 120.
@@ -134,13 +146,13 @@ impl JointBounds {
     /// The margins of `limits` for `mode` applied to the datasheet of `arm`.
     pub fn new(arm: &Arm<7>, limits: &TimingLimits, mode: TimingMode) -> Self {
         let l = arm.limits();
-        let fraction = match mode {
-            TimingMode::Fixed => limits.velocity_fraction,
-            TimingMode::Fastest => limits.fastest_velocity_fraction,
+        let (fraction, acceleration) = match mode {
+            TimingMode::Fixed => (limits.velocity_fraction, 1.0),
+            TimingMode::Fastest => (limits.fastest_velocity_fraction, limits.fastest_acceleration_fraction),
         };
         Self {
             velocity: std::array::from_fn(|j| fraction * l.velocity[j]),
-            acceleration: limits.acceleration,
+            acceleration: limits.acceleration.map(|a| acceleration * a),
             jerk: limits.jerk,
             torque: std::array::from_fn(|j| limits.torque_fraction * l.effort[j]),
         }
