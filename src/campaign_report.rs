@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 21] = [
+pub const FIXES: [Fix; 22] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -765,6 +765,21 @@ pub const FIXES: [Fix; 21] = [
         ablation: "limits.fastest_acceleration_fraction = 1.0",
         ablate: |p| p.limits.fastest_acceleration_fraction = 1.0,
         test: "the_fastest_moves_keep_a_margin_below_the_acceleration_bounds",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "regrasp-turn",
+        class: "Regrasps squeezing harder for the turn they set down",
+        mode: "velocity_limit",
+        cause: "A regrasp sets the parcel down because it turned between the fingertips, and its first half kept the grip's loops, \
+                turn-as-slip among them: the turn went on as the parcel was lowered, the squeeze rose with it, and as the regrasp let go \
+                of the larger squeeze the contact drove A7 past its datasheet speed (82 of the 225 velocity stops of `warehouse`, the \
+                largest class, after the `fastest` timing's margins)",
+        fix: "A turn no longer counts as slip in the regrasp (`force_closure.regrasp_turn_as_slip = false`). All 2 000 `warehouse` parcels: \
+              447 failures with it, 429 without (regrasp A7 stops 82 to 56); turn-as-slip taken out everywhere gave 441",
+        ablation: "force_closure.regrasp_turn_as_slip = true",
+        ablate: |p| p.force_closure.regrasp_turn_as_slip = true,
+        test: "a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down",
     },
 ];
 

@@ -366,9 +366,9 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 /// alone (`force_closure.torsion_from_hold`).
 #[test]
 fn a_turn_rate_spike_does_not_latch_the_squeeze() {
-    // Of the first 400 it saves one and loses two since the carry's acceleration margin
-    // (docs/campaign.md).
-    warehouse_saved(&[(205, 9.866)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
+    // Of the first 400 it saves none since the regrasp stopped counting turns as slip, and over
+    // all 2000 it is neutral (447 failures with it, 448 without): pinned on 487 and 556.
+    warehouse_saved(&[(487, 10.920), (556, 7.874)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -465,4 +465,15 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
     warehouse_saved(&[(21, 11.286), (49, 10.188)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
+}
+
+/// The regrasp lets the parcel turn. It sets the parcel down because it turned between the
+/// fingertips, and it kept counting that turn as slip while it lowered it: the squeeze rose
+/// until the unload, and as it let go the contact drove A7 past its datasheet speed (6.1 kg, 37,
+/// the first replay of the wrist's speed shield's class; 6.0 kg, 55). A turn in the regrasp no
+/// longer raises the squeeze (`force_closure.regrasp_turn_as_slip`).
+#[test]
+fn a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down() {
+    let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
+    warehouse_saved(&[(37, 6.078), (55, 6.022)], |p| p.force_closure.regrasp_turn_as_slip = true, a7_in_the_regrasp);
 }

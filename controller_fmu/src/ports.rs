@@ -265,6 +265,7 @@ pub static PORTS: &[Port] = &[
     real!(param "force_closure.slip_time", SCALAR, Some("s"), "Time constant of the squeeze's growth toward safety times itself while the parcel slides", |d, _| d.params.force_closure.slip_time),
     boolean!(param "force_closure.release_x_loop", SCALAR, "Run the x position loop (eq. 3.6) on through the release toward the place, faded with the squeeze", |d, _| d.params.force_closure.release_x_loop),
     boolean!(param "force_closure.torsion_from_hold", SCALAR, "Size the torsional squeeze for the spin loop's holding terms (proportional and integral), not its damping's transients", |d, _| d.params.force_closure.torsion_from_hold),
+    boolean!(param "force_closure.regrasp_turn_as_slip", SCALAR, "Count a turn as slip in the regrasp too (its squeeze then drives A7 through the contact as it lets go)", |d, _| d.params.force_closure.regrasp_turn_as_slip),
     enum_param!("squeeze_mass", "Mass in the squeeze law: 0 fixed (squeeze_mass_kg), 1 estimate_plus_margin (the estimate times 1 + squeeze_margin once trusted)",
         |d| d.params.squeeze_mass, [SqueezeMass::Fixed, SqueezeMass::EstimatePlusMargin]),
     real!(param "squeeze_mass_kg", SCALAR, Some("kg"), "Fixed squeeze mass; also the x-force mass of the non-adaptive controller", |d, _| d.params.squeeze_mass_kg),

@@ -84,6 +84,9 @@ pub struct ForceClosureParams {
     /// Size the torsional squeeze for the spin loop's holding terms (proportional and integral)
     /// only, not for its damping's transients.
     pub torsion_from_hold: bool,
+    /// Whether a turn counts as slip in the regrasp too: its parcel is being set down because it
+    /// turned, and the squeeze the turn raised there drove A7 through the contact as it let go.
+    pub regrasp_turn_as_slip: bool,
 }
 
 impl Default for ForceClosureParams {
@@ -109,6 +112,7 @@ impl Default for ForceClosureParams {
             slip_time: 0.02,
             release_x_loop: true,
             torsion_from_hold: true,
+            regrasp_turn_as_slip: false,
         }
     }
 }
