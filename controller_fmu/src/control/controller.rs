@@ -16,7 +16,7 @@ use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, task_space_torques, wrist_speed_shield};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
-use super::force_closure::{ForceClosureParams, SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
+use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
 use super::grip::{GripState, HeldParcel};
 use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
@@ -307,9 +307,8 @@ impl Controller {
         let last_spin_moment = s.grip.moment;
         let slip = if gripping { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
         // The regrasp sets down a parcel because it turned: its turn no longer counts as slip.
-        let no_turn = ForceClosureParams { turn_onset: f64::INFINITY, ..p.force_closure };
-        let fc = if phase == Phase::Regrasp && !p.force_closure.regrasp_turn_as_slip { &no_turn } else { &p.force_closure };
-        let held = HeldParcel { params: fc, mass, size: &p.parcel_size, axis };
+        let turn_is_slip = phase != Phase::Regrasp || p.force_closure.regrasp_turn_as_slip;
+        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, turn_is_slip };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, &axis, h);

@@ -73,6 +73,9 @@ pub struct HeldParcel<'a> {
     pub size: &'a [f64; 3],
     /// The grasp axis (world, horizontal unit vector from arm 1 toward arm 2).
     pub axis: Vector3<f64>,
+    /// Whether a turn between the fingertips counts as slip (not in a regrasp, unless
+    /// `regrasp_turn_as_slip`: that parcel is set down because it turned).
+    pub turn_is_slip: bool,
 }
 
 impl GripState {
@@ -110,7 +113,7 @@ impl GripState {
         // A parcel sliding or turning between the fingertips needs more squeeze than it has.
         let slip_rate = (slip - self.last_slip) / h;
         // Turning as slip holds the parcel's orientation too: part of the spin loop.
-        let slipping = is_sliding(fc, slip, slip_rate) || (fc.spin_bandwidth > 0.0 && is_turning(fc, spin, rate));
+        let slipping = is_sliding(fc, slip, slip_rate) || (held.turn_is_slip && fc.spin_bandwidth > 0.0 && is_turning(fc, spin, rate));
         let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, holding)), slipping, h);
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
@@ -290,7 +293,7 @@ mod tests {
     fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x() };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -314,7 +317,7 @@ mod tests {
         let level = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let h = 1.0 / 240.0;
         let demand_after_jump = |fc: &ForceClosureParams| {
-            let held = HeldParcel { params: fc, mass: 8.0, size: &size, axis: Vector3::x() };
+            let held = HeldParcel { params: fc, mass: 8.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
             let mut grip = GripState::at_lift_off(&level, &tips, &Vector3::x());
             let moment = grip.update(&held, &Inputs { parcel_quat: about_x(0.002), ..level }, 0.0, 150.0, h);
             (moment, grip.moment_demand)
@@ -335,7 +338,7 @@ mod tests {
     fn a_turned_sliding_parcel_gets_a_capped_restoring_moment_and_more_squeeze() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x() };
+        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());

@@ -62,8 +62,8 @@ pub struct TimingLimits {
     /// between the fingertips disturbs most: over 200 `thesis` parcels in `fastest` timing (seed
     /// 1, the estimate's prior 4 kg) 19.5 % stopped at a velocity limit with 0.92, 5 % with 0.85.
     pub fastest_carry_velocity_fraction: f64,
-    /// Fraction of `acceleration` the `fastest` timing's moves may use: at the whole bounds the
-    /// approach's tracking overshoots into the contact before the squeeze.
+    /// Fraction of `acceleration` the `fastest` timing's moves may use: measured, not explained,
+    /// at the whole bounds more `warehouse` parcels failed (docs/campaign.md, `fastest-acceleration`).
     pub fastest_acceleration_fraction: f64,
     /// The same for the `fastest` carry: at the whole bounds the fingertips overshot the carry's
     /// end by up to a centimetre with a heavy parcel and set it down there.
