@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 22] = [
+pub const FIXES: [Fix; 21] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -622,19 +622,6 @@ pub const FIXES: [Fix; 22] = [
     },
     Fix {
         envelope: "warehouse",
-        slug: "set-down-aim",
-        class: "Turned parcels levelling off the place",
-        mode: "missed_target",
-        cause: "A parcel still turned about the grasp axis when its low edge meets the floor levels by pivoting on that edge, which stays \
-                where it landed: its centre moved by about ½ s_z sin θ along y, a centimetre or two for a tall parcel turned a few degrees",
-        fix: "The carry ends short of the place along y by that shift (from the measured orientation and the believed size, \
-              `schedule.aim_set_down`), so the parcel comes to rest at the place once level",
-        ablation: "schedule.aim_set_down = false",
-        ablate: |p| p.schedule.aim_set_down = false,
-        test: "a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds",
-    },
-    Fix {
-        envelope: "warehouse",
         slug: "set-down-sag",
         class: "Heavy parcels meeting the floor before the set-down",
         mode: "velocity_limit",
@@ -684,9 +671,15 @@ pub const FIXES: [Fix; 22] = [
                 squeeze the arms can give (m g |dy| / μ_t: 490 of the 1028 `warehouse` failures needed 300 N or more); the parcel turned between \
                 the fingertips as the carry lifted it, the slip floor latched the squeeze, and the turning parcel spun a tool (A7)",
         fix: "The carry starts with a slow 2 cm probe lift (`schedule.probe_height`, `probe_duration`, `probe_hold`): a parcel that turns past \
-              `schedule.regrasp_turn` (6°) pivots on its low edge instead of spinning the tools, and is set down, let go and grasped again shifted \
+              `schedule.regrasp_turn` (4°) pivots on its low edge instead of spinning the tools, and is set down, let go and grasped again shifted \
               across the grasp axis toward the side it turned down to, by bisection over the believed CoM range (`schedule.com_range`: ±s_y/4, \
-              so s_y/8, then s_y/16); at most `schedule.max_regrasps` (2) times",
+              so s_y/8, s_y/16, then s_y/32); at most `schedule.max_regrasps` (3) times, and only until the carry has lifted the parcel 5 cm since \
+              lift-off (`schedule.regrasp_window`). That window counted the lift of the moment until this round, so a parcel turned on the \
+              carry's way down onto the place was set down and grasped again there and carried from the place (all 2 000 `warehouse` \
+              parcels at 6°: 429 failures, 414 with the window closed after lift-off, 15 saved and none lost, carry A4 stops 31 to 11). \
+              With the window closed: 6° 414, 5° 351, 4° 337, 3° 348. At 4° the set-down's aim (the carry ending short of the place by \
+              the levelling shift of a turned parcel, `schedule.aim_set_down`, a fix of the previous round) cost failures: 337 with it, \
+              316 without (missed targets 93 to 72), and it was taken out; a third regrasp then took 316 to 286",
         ablation: "schedule.max_regrasps = 0",
         ablate: |p| p.schedule.max_regrasps = 0,
         test: "a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass",

@@ -250,7 +250,7 @@ fn initialized_for_the_carry(name: &str) -> (Fmi2Import, InstanceCS) {
     let (import, mut i) = instantiate(name);
     FmiInstance::enter_initialization_mode(&mut i, None, 0.0, None).expect("enter initialization");
     let p = carry_inputs::params();
-    Common::set_real(&mut i, &[vr("failure.max_slip"), vr("failure.drop_distance")], &[p.failure.max_slip, p.failure.drop_distance])
+    Common::set_real(&mut i, &[vr("failure.max_slip"), vr("failure.drop_distance"), vr("schedule.regrasp_turn")], &[p.failure.max_slip, p.failure.drop_distance, p.schedule.regrasp_turn])
         .expect("set parameters");
     Common::exit_initialization_mode(&mut i).expect("exit initialization");
     (import, i)

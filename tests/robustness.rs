@@ -115,13 +115,18 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// descent and the wrists, loaded with that moment, whipped (A7 past its limit,
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
 /// Since the set-down keeps a turned parcel's corner off the floor until the release lowers it
-/// slowly, the wrists no longer whip without the levelling, and since the carry ends short of the
-/// place by what a turned parcel's levelling on the floor adds, the unlevelled parcel is placed
-/// too: 6.0 mm off (before that aim 12.1 mm short in y, `missed_target`), against 1.5 mm
-/// levelled, turned 0.12 rad against 0.06.
+/// slowly, the wrists no longer whip without the levelling. Pinned with the regrasps off (from a
+/// 4° turn they grasp the unlevelled parcel again nearer its CoM, 1.5 mm off against 0.6 mm): the
+/// unlevelled parcel lands 13.2 mm off (6.0 mm while the carry aimed a turned parcel short of the
+/// place, 12.1 mm before that aim), against 1.8 mm levelled, turned 0.12 rad against 0.05.
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
-    let run = |rate: f64| table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |c| c.force_closure.wrist_level_rate = rate);
+    let run = |rate: f64| {
+        table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |c| {
+            c.force_closure.wrist_level_rate = rate;
+            c.schedule.max_regrasps = 0;
+        })
+    };
     let s = run(5.0);
     assert!(s.success && s.velocity_stop.is_none(), "{:?}: {:?}", s.failure, s.failure_detail);
     assert!(s.final_position_error_m < 0.006, "{}", s.final_position_error_m);
@@ -254,12 +259,12 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 /// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (A1 at 1.009× and A4
 /// at 1.003× in `thesis` episodes 290 and 345 when the prior came). Since the carry starts with the
 /// regrasp's slow probe lift no `thesis` episode of the first 400 needs it; in `warehouse`,
-/// episode 142 (6.3 kg, the only one of the first 400) still does, with the governor off (30 and
+/// episodes 62 and 127 (7.5 and 6.4 kg; 142 until the regrasp at 4°) still do, with the governor off (30 and
 /// 50 until the `fastest` timing's acceleration margins; 30 now stops in the carry even so).
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(142, 6.260)] {
+    for (index, mass) in [(62, 7.510), (127, 6.360)] {
         // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.estimator.prior_mass_kg = 0.0;
@@ -309,53 +314,45 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 /// The carry's speed governor. The plan times the `fastest` carry for 70 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (then 44, 206, 248; pinned now on 341, the only one of the first 400 it saves since the carry's acceleration margin). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 136 and 111). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(341, 6.451)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(136, 6.749), (111, 9.494)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
 /// its level bottom, and its low corner met the floor while the carry still brought it down and
 /// sideways: the floor turned it back against the torsional friction, whose impulse spun the
 /// tools (episode 33 when the fix came: both A7 from 0.3 to 1.8 and 2.6 rad/s within one control
-/// step, the low corner at the floor; pinned now on 3 and 66). Now the carry ends with that corner above the floor and the release
+/// step, the low corner at the floor; pinned now on 29 and 30). Now the carry ends with that corner above the floor and the release
 /// lowers the parcel at most at `schedule.set_down_speed`.
 #[test]
 fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
-    warehouse_saved(&[(3, 7.035), (66, 4.226)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(29, 8.728), (30, 7.946)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
 /// (sized with the believed μ_t) holds less moment than the parcel's weight exerts about the
 /// grasp axis; the parcel turned between the fingertips and dragged the tools (A7). A parcel
 /// turning away from its lift-off orientation now raises the squeeze as sliding does
-/// (`force_closure.turn_onset`, `turn_speed`).
+/// (`force_closure.turn_onset`, `turn_speed`). Since the regrasp at 4° the two parcels of the
+/// first 400 it saves fail otherwise without it (192 missed, 300 a velocity stop in the release).
 #[test]
 fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
     // 58 too until the wrist's speed shield saved it without the fix, 192 until the carry's
     // acceleration margin; of episodes 400..1200 it now saves 12 and loses 17.
-    warehouse_saved(&[(880, 11.469), (929, 8.216)], |c| c.force_closure.turn_onset = 4.0, |s| stopped_in_the_carry(s, &["A7"]));
-}
-
-/// The set-down's aim. A parcel still turned about the grasp axis when its low edge meets the
-/// floor levels by pivoting on that edge, which stays where it landed: its centre moves by
-/// `½s_z sin θ` along y (episode 97: 19.0 mm short of the place in y, 0.29 m tall, turned by
-/// 9°; pinned now on 33 and 92). The carry now ends that much short of the place (`schedule.aim_set_down`).
-#[test]
-fn a_turned_parcel_is_set_down_short_of_the_place_by_what_its_levelling_adds() {
-    warehouse_saved(&[(33, 2.412), (92, 4.036)], |c| c.schedule.aim_set_down = false, |s| missed_by(s, 1, -0.01));
+    warehouse_saved(&[(192, 6.988), (300, 8.664)], |c| c.force_closure.turn_onset = 4.0, |s| !s.success);
 }
 
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 85
 /// and 10). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(141, 10.884), (10, 8.158)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(141, 10.884), (85, 11.832)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
@@ -367,8 +364,8 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 #[test]
 fn a_turn_rate_spike_does_not_latch_the_squeeze() {
     // Of the first 400 it saves none since the regrasp stopped counting turns as slip, and over
-    // all 2000 it is neutral (447 failures with it, 448 without): pinned on 487 and 556.
-    warehouse_saved(&[(487, 10.920), (556, 7.874)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
+    // all 2000 it is neutral (447 failures with it, 448 without): pinned on 300, the only one of the first 400 it saves since the regrasp at 4°.
+    warehouse_saved(&[(300, 8.664)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -395,11 +392,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 13). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 31). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(129, 9.263), (13, 6.416)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(129, 9.263), (31, 3.466)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -407,21 +404,21 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 /// The master's grace past the planned end. A turned parcel's set-down lengthens the release
 /// and the retreat follows; at 3 s of grace an episode was cut off still retreating and counted
 /// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
-/// changed its carry). An episode now runs to its end and is judged there: episode 97 without
-/// regrasps, 7.9 s against the first 300's median 5.9 s, is placed. Each regrasp lengthens the
-/// episode too, by what the master allows on top (episode 435: two regrasps, 16.5 s, placed; 485 until the `fastest` timing's acceleration
+/// changed its carry). An episode now runs to its end and is judged there: episode 96 without
+/// regrasps, 8.0 s against the first 400's median 6.5 s, is placed (97 until the regrasp at 4°). Each regrasp lengthens the
+/// episode too, by what the master allows on top (episode 21: three regrasps, 17.9 s, placed; 435 until the third regrasp, 485 until the `fastest` timing's acceleration
 /// margins).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    let draw = envelope.draw(1, 97);
-    assert!((draw.mass_kg - 3.962).abs() < 1e-3, "episode 97 draws {} kg", draw.mass_kg);
+    let draw = envelope.draw(1, 96);
+    assert!((draw.mass_kg - 5.625).abs() < 1e-3, "episode 96 draws {} kg", draw.mass_kg);
     let mut sc = envelope.scenario(&draw);
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
     assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 435))).expect("runs").summary;
-    assert!(s.success && s.regrasps == 2 && s.sim_time_s > 16.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 21))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 3 && s.sim_time_s > 17.5, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
@@ -437,14 +434,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 32, 78 and 83) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 58, 163 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(32, 6.920), (78, 8.447), (83, 5.919)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(58, 6.544), (163, 11.434), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -464,16 +461,34 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 #[test]
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(21, 11.286), (49, 10.188)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
+    warehouse_saved(&[(78, 8.447), (103, 3.524)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
 }
 
 /// The regrasp lets the parcel turn. It sets the parcel down because it turned between the
 /// fingertips, and it kept counting that turn as slip while it lowered it: the squeeze rose
 /// until the unload, and as it let go the contact drove A7 past its datasheet speed (6.1 kg, 37,
-/// the first replay of the wrist's speed shield's class; 6.0 kg, 55). A turn in the regrasp no
-/// longer raises the squeeze (`force_closure.regrasp_turn_as_slip`).
+/// the first replay of the wrist's speed shield's class; 6.0 kg, 55; pinned now on 188, 10.1 kg, the
+/// only one of the first 400 since the regrasp at 4°). A turn in the regrasp no longer raises
+/// the squeeze (`force_closure.regrasp_turn_as_slip`).
 #[test]
 fn a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(37, 6.078), (55, 6.022)], |p| p.force_closure.regrasp_turn_as_slip = true, a7_in_the_regrasp);
+    warehouse_saved(&[(188, 10.050)], |p| p.force_closure.regrasp_turn_as_slip = true, a7_in_the_regrasp);
+}
+
+/// The regrasp's window is the lift-off's. It counted the carry's lift of the moment, so a
+/// parcel turned past `schedule.regrasp_turn` on the carry's way down onto the place, back below
+/// the 5 cm window, was set down and grasped again there and carried on from the place: 1.6 kg
+/// (656) and 5.8 kg (125), both held at lift-off, ran A4 past its datasheet speed in that second
+/// carry. The window now closes once the carry has lifted the parcel past it.
+#[test]
+fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(656, 1.648), (125, 5.820)] {
+        let draw = envelope.draw(1, index);
+        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+        let s = run_scenario(&envelope.scenario(&draw)).expect("runs").summary;
+        assert!(s.success && s.velocity_stop.is_none(), "episode {index}: {:?} {:?}", s.failure, s.velocity_stop);
+        assert_eq!(s.regrasps, 0, "episode {index} was grasped again");
+    }
 }

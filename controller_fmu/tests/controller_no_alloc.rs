@@ -114,11 +114,12 @@ fn step_does_not_allocate_through_a_whole_successful_episode_with_spin_and_slip(
 }
 
 /// The regrasps' code paths too: with a turn threshold below the synthetic parcel's 0.1 rad
-/// turn, both regrasps run, then the third carry goes on to the end.
+/// turn and two regrasps allowed, both run, then the third carry goes on to the end.
 #[test]
 fn step_does_not_allocate_through_two_regrasps() {
     let mut params = carry_inputs::params();
     params.schedule.regrasp_turn = 0.03;
+    params.schedule.max_regrasps = 2;
     let s = sweep_for(params, true, 20.0);
     assert_eq!(s.allocations, 0, "{} allocations in step", s.allocations);
     let grasp = [Phase::Approach, Phase::Squeeze, Phase::Carry];

@@ -280,7 +280,7 @@ fn the_model_description_lists_every_port_once() {
     let by_causality = |c| variables().iter().filter(|v| v.causality() == c).count();
     assert_eq!(
         (by_causality(Causality::Input), by_causality(Causality::Output), by_causality(Causality::Parameter)),
-        (37, 89, 137)
+        (37, 89, 136)
     );
 }
 
@@ -483,6 +483,7 @@ fn fmu_state_replays_bitwise_from_the_middle_of_a_turning_sliding_carry() {
         let p = carry_inputs::params();
         assert_eq!(f.set_real("failure.max_slip", p.failure.max_slip), fmi2OK);
         assert_eq!(f.set_real("failure.drop_distance", p.failure.drop_distance), fmi2OK);
+        assert_eq!(f.set_real("schedule.regrasp_turn", p.schedule.regrasp_turn), fmi2OK);
         f.initialize();
         f
     };

@@ -236,6 +236,7 @@ impl Controller {
                 s.timeline.lengthen(Phase::Approach, 1.875 * turn / REGRASP_TURN_RATE);
             }
             if next == Phase::Carry {
+                s.regrasp.peak_lift = 0.0;
                 s.grip = GripState::at_lift_off(inputs, &tips, &plan.grasp_axis());
                 s.estimator.mass_arm = [0.5 * p.estimator.prior_mass_kg; 2];
             }
@@ -272,7 +273,7 @@ impl Controller {
 
         // Reference, and the model with the estimated payload while carrying (eqs. 3.40–3.41).
         let axis = plan.grasp_axis();
-        let set_down = s.grip.set_down_offset(p.schedule.aim_set_down, &axis);
+        let set_down = s.grip.set_down_offset();
         let reference = match phase {
             Phase::Regrasp => regrasp_reference(plan, &s.regrasp, since, &set_down),
             _ => parcel_reference(plan, phase, carry_time, &s.carry_clock, &s.regrasp.moved, &set_down),
@@ -311,7 +312,7 @@ impl Controller {
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, turn_is_slip };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
-            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, &axis, h);
+            s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, h);
         }
         let spin_moment = if gripping {
             s.grip.update(&held, inputs, slip, f_eq34, h)
@@ -355,12 +356,13 @@ impl Controller {
                 s.supervisor.fail(why);
             }
             // A parcel turning at lift-off is set down and grasped again nearer its centre of mass.
-            let lift = reference.position[2] - p.trajectory.pick[2];
+            // Only at lift-off: the carry's way down onto the place comes back below the window.
+            s.regrasp.peak_lift = s.regrasp.peak_lift.max(reference.position[2] - p.trajectory.pick[2]);
             // The sample as it came: the observer's turn follows it over 0.2 s, by when the carry
             // has lifted the parcel past the window.
             let turn = super::grip::spin_about(&s.grip.reference, &sensed.parcel_quat, &axis);
             if s.supervisor.failure.is_none()
-                && let Some(shift) = regrasp_shift(&p.schedule, &s.regrasp, turn, lift, p.parcel_size[1])
+                && let Some(shift) = regrasp_shift(&p.schedule, &s.regrasp, turn, p.parcel_size[1])
             {
                 // Down by the parcel's height above its rest, as the release sets down, plus what
                 // the braked carry still lifts its reference; as slowly as the release.

@@ -3,8 +3,6 @@
 //! squeeze that stops it (the slip loop). Both extend the thesis's force closure (§3.2); the
 //! laws are in [`force_closure`](super::force_closure), their state and bookkeeping here.
 
-use std::f64::consts::FRAC_PI_2;
-
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -49,10 +47,6 @@ pub struct GripState {
     /// corner would meet the floor while the carry still moves it down and sideways; see
     /// [`GripState::raise_for_set_down`].
     pub set_down_raise: f64,
-    /// How far the parcel's centre moves across the grasp axis (world y without yaw) as it
-    /// levels on its low corner at the set-down (m), see [`levelling_shift`]; the carry ends
-    /// that much short of the place.
-    pub set_down_shift: f64,
 }
 
 /// A turned parcel's low corner below its level bottom that the set-down ignores (m): about 1°
@@ -128,23 +122,18 @@ impl GripState {
 impl GripState {
     /// Follow the raise of the carry's end that keeps the low corner of the believed box `size`,
     /// turned by `quat` (`[w, x, y, z]`) and hanging `sag` (m) below its reference,
-    /// [`SET_DOWN_CLEARANCE`] above the floor, and the shift of its centre as it levels on that
-    /// corner.
-    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, axis: &Vector3<f64>, h: f64) {
+    /// [`SET_DOWN_CLEARANCE`] above the floor.
+    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, h: f64) {
         let drop = corner_drop(quat, size) + sag.max(0.0);
         let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
-        self.set_down_shift += (levelling_shift(quat, size, axis) - self.set_down_shift) * follow;
     }
 
     /// Where the carry's end and the release put the parcel relative to the place (m): raised
-    /// for its low corner, and if `aim`, short across the grasp `axis` by what its levelling on
-    /// that corner adds.
-    pub fn set_down_offset(&self, aim: bool, axis: &Vector3<f64>) -> [f64; 3] {
-        let short = if aim { -self.set_down_shift } else { 0.0 };
-        let across = across(axis);
-        [across.x * short, across.y * short, self.set_down_raise]
+    /// for its low corner.
+    pub fn set_down_offset(&self) -> [f64; 3] {
+        [0.0, 0.0, self.set_down_raise]
     }
 }
 
@@ -154,19 +143,6 @@ pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
     let [w, x, y, z] = *quat;
     let row_z = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
     0.5 * (row_z.iter().zip(size).map(|(r, s)| r.abs() * s).sum::<f64>() - size[2])
-}
-
-/// How far across the grasp `axis` the centre of a box of `size` turned by `quat` (`[w, x, y, z]`)
-/// about that axis moves when it settles by pivoting on its low edge (m): the edge
-/// stays, and the centre ends half a side from it on the face nearest the floor. With φ the turn
-/// past that face's level and (s_y, s_z) the sides across the axis as it rests,
-/// `½s_z sin φ + sgn φ · ½s_y (1 − cos φ)`.
-pub fn levelling_shift(quat: &[f64; 4], size: &[f64; 3], axis: &Vector3<f64>) -> f64 {
-    let theta = spin_about(&[1.0, 0.0, 0.0, 0.0], quat, axis);
-    let quarters = (theta / FRAC_PI_2).round();
-    let phi = theta - quarters * FRAC_PI_2;
-    let (across, up) = if quarters as i64 % 2 == 0 { (size[1], size[2]) } else { (size[2], size[1]) };
-    0.5 * up * phi.sin() + phi.signum() * 0.5 * across * (1.0 - phi.cos())
 }
 
 /// Parcel relative to the midpoint of the fingertips, across the grasp `axis` (horizontal) and
@@ -212,35 +188,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_box_levelling_on_its_low_edge_moves_its_centre_to_half_a_side_from_that_edge() {
-        let size = [0.2, 0.4, 0.3];
-        for theta in [0.1f64, -0.15] {
-            let quat = [(0.5 * theta).cos(), (0.5 * theta).sin(), 0.0, 0.0];
-            // The low edge of the turned box (about x: y' = y cos θ − z sin θ, z' = y sin θ + z cos θ):
-            // it stays, and the levelled centre ends at its body y from it.
-            let edges = [-1.0, 1.0].map(|sy| [sy * 0.2, -0.15]);
-            let world = edges.map(|[y, z]| (y * theta.cos() - z * theta.sin(), y * theta.sin() + z * theta.cos()));
-            let low = if world[0].1 < world[1].1 { 0 } else { 1 };
-            let expected = world[low].0 - edges[low][0];
-            let shift = levelling_shift(&quat, &size, &Vector3::x());
-            assert!((shift - expected).abs() < 1e-12, "θ {theta}: {shift} vs {expected}");
-            assert!(shift * theta > 0.0 && shift.abs() > 0.14 * theta.abs(), "about ½ s_z θ: {shift}");
-            let mut grip = GripState::default();
-            for _ in 0..240 {
-                grip.raise_for_set_down(&quat, &size, 0.0, &Vector3::x(), 1.0 / 240.0);
-            }
-            let [x, y, z] = grip.set_down_offset(true, &Vector3::x());
-            assert!(x == 0.0 && (y + expected).abs() < 1e-6 && z > 0.0, "{:?}", [x, y, z]);
-            assert_eq!(grip.set_down_offset(false, &Vector3::x())[1], 0.0);
-        }
-        assert_eq!(levelling_shift(&[1.0, 0.0, 0.0, 0.0], &size, &Vector3::x()), 0.0);
-        // Turned past 45° it settles on its side: 0.1 rad past a quarter turn, the sides swap.
-        let theta = FRAC_PI_2 + 0.1;
-        let side = levelling_shift(&[(0.5 * theta).cos(), (0.5 * theta).sin(), 0.0, 0.0], &size, &Vector3::x());
-        assert!((side - (0.5 * 0.4 * 0.1f64.sin() + 0.5 * 0.3 * (1.0 - 0.1f64.cos()))).abs() < 1e-12, "{side}");
-    }
-
-    #[test]
     fn a_turned_box_reaches_below_its_level_bottom_and_the_carry_ends_above_it() {
         let size = [0.2, 0.4, 0.3];
         assert!(corner_drop(&[1.0, 0.0, 0.0, 0.0], &size).abs() < 1e-15);
@@ -252,23 +199,23 @@ mod tests {
         assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
         let mut grip = GripState::default();
         for _ in 0..240 {
-            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, &Vector3::x(), 1.0 / 240.0);
+            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         // Within the sensor's tolerance of level the carry ends at the place.
         let tiny = 0.004f64;
         for _ in 0..240 {
-            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, &Vector3::x(), 1.0 / 240.0);
+            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
         // A level parcel hanging 8 mm below its reference: the carry ends that much higher, and
         // one hanging above its reference is not lowered for it.
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, &Vector3::x(), 1.0 / 240.0);
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (0.008 + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, &Vector3::x(), 1.0 / 240.0);
+            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
     }

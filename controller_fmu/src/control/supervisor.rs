@@ -38,9 +38,6 @@ pub struct Schedule {
     /// release where it must; the carry then ends with a turned parcel's low corner above the
     /// floor. 0: the carry ends at the place and the release keeps its planned duration.
     pub set_down_speed: f64,
-    /// Lower a turned parcel short of the place along y by how far its centre moves as it
-    /// levels on its low edge, so that it comes to rest at the place.
-    pub aim_set_down: bool,
     /// End the carry higher by how far the parcel hangs below its reference (a heavy parcel
     /// lags the lift by up to 2 cm), so that it too reaches the floor only in the set-down.
     pub set_down_sag: bool,
@@ -50,7 +47,8 @@ pub struct Schedule {
     /// The turn about the grasp axis since lift-off that starts a regrasp (rad): the torsional
     /// friction does not hold the centre of mass's moment.
     pub regrasp_turn: f64,
-    /// A turn starts a regrasp only while the carry has lifted the parcel less than this (m).
+    /// A turn starts a regrasp only until the carry has lifted the parcel this much since lift-off
+    /// (m), not again on its way down onto the place.
     pub regrasp_window: f64,
     /// How far across the grasp axis the centre of mass may lie from the parcel's centre, as a
     /// fraction of that side (the belief the regrasps bisect: the first shift is half of it).
@@ -81,12 +79,12 @@ impl Default for Schedule {
             contact_gap: 0.003,
             retime_retreat: true,
             set_down_speed: 0.1,
-            aim_set_down: true,
             set_down_sag: true,
-            max_regrasps: 2,
-            // Six times the nominal camera's 1° noise: 4° started regrasps of parcels the spin
-            // loop holds (first 200 `warehouse` episodes, 0.5 s probe: 86 failures against 76).
-            regrasp_turn: 6f64.to_radians(),
+            // All 2000 `warehouse` episodes at seed 1: 2 regrasps 316 failures, 3 286.
+            max_regrasps: 3,
+            // Four times the nominal camera's 1° noise. All 2000 `warehouse` episodes at seed 1:
+            // 6° 414 failures, 5° 351, 4° 337, 3° 348 (regrasps of parcels the spin loop holds).
+            regrasp_turn: 4f64.to_radians(),
             regrasp_window: 0.05,
             com_range: 0.25,
             // 5° on the widest warehouse side (0.45 m) before its low edge leaves the floor. The
@@ -339,6 +337,9 @@ pub struct RegraspState {
     /// How far the last regrasp lowers the parcel (m), and over how long (s).
     pub depth: f64,
     pub lower_time: f64,
+    /// The highest the carry's reference has lifted the parcel since this lift-off (m): the
+    /// carry's descent onto the place comes back below the regrasp window.
+    pub peak_lift: f64,
 }
 
 impl Schedule {
@@ -364,13 +365,14 @@ impl RegraspState {
 }
 
 /// The shift of the next grasp across the grasp axis (m), if a parcel that turned by `turn`
-/// (rad) about the grasp axis since lift-off, lifted `lift` (m) so far, is to be grasped again:
+/// (rad) about the grasp axis since lift-off, lifted at most `regrasps.peak_lift` (m) so far, is
+/// to be grasped again:
 /// its centre of mass lies on the side it turned down to (a positive turn lifts the +across side).
 /// Bisection over the believed range `±com_range · side` (`side` the parcel's side across the
 /// axis, m): each regrasp moves the grasp by half the last step.
-pub fn regrasp_shift(s: &Schedule, regrasps: &RegraspState, turn: f64, lift: f64, side: f64) -> Option<f64> {
+pub fn regrasp_shift(s: &Schedule, regrasps: &RegraspState, turn: f64, side: f64) -> Option<f64> {
     let step = s.com_range * side / 2f64.powi(regrasps.count as i32 + 1);
-    (regrasps.count < s.max_regrasps && lift < s.regrasp_window && turn.abs() > s.regrasp_turn).then(|| regrasps.shift - turn.signum() * step)
+    (regrasps.count < s.max_regrasps && regrasps.peak_lift < s.regrasp_window && turn.abs() > s.regrasp_turn).then(|| regrasps.shift - turn.signum() * step)
 }
 
 /// At the end: the parcel further than the place tolerance from the place position.
@@ -447,18 +449,22 @@ mod tests {
     fn regrasps_bisect_toward_the_side_the_parcel_turned_down_to() {
         let s = Schedule::default();
         let side = 0.4;
-        let none = RegraspState::default();
-        assert_eq!(regrasp_shift(&s, &none, 0.04, 0.01, side), None, "a turn inside the camera's noise");
-        assert_eq!(regrasp_shift(&s, &none, -0.2, 0.05, side), None, "lifted past the window");
+        let none = RegraspState { peak_lift: 0.01, ..RegraspState::default() };
+        assert_eq!(regrasp_shift(&s, &none, 0.04, side), None, "a turn inside the camera's noise");
+        let lifted = RegraspState { peak_lift: 0.05, ..none };
+        assert_eq!(regrasp_shift(&s, &lifted, -0.2, side), None, "lifted past the window, even on the way down to the place");
         // Turned negative about the grasp axis: the centre of mass is on the +across side.
-        let first = regrasp_shift(&s, &none, -0.2, 0.01, side).unwrap();
+        let first = regrasp_shift(&s, &none, -0.2, side).unwrap();
         assert!((first - 0.05).abs() < 1e-12, "side/8: {first}");
         let once = RegraspState { count: 1, shift: first, ..none };
-        let second = regrasp_shift(&s, &once, 0.2, 0.01, side).unwrap();
+        let second = regrasp_shift(&s, &once, 0.2, side).unwrap();
         assert!((second - 0.025).abs() < 1e-12, "back by side/16: {second}");
         let twice = RegraspState { count: 2, shift: second, ..none };
-        assert_eq!(regrasp_shift(&s, &twice, 0.2, 0.01, side), None, "at most max_regrasps");
-        assert_eq!(regrasp_shift(&Schedule { max_regrasps: 0, ..s }, &none, -0.2, 0.01, side), None);
+        let third = regrasp_shift(&s, &twice, 0.2, side).unwrap();
+        assert!((third - 0.0125).abs() < 1e-12, "back by side/32: {third}");
+        let thrice = RegraspState { count: 3, shift: third, ..none };
+        assert_eq!(regrasp_shift(&s, &thrice, 0.2, side), None, "at most max_regrasps");
+        assert_eq!(regrasp_shift(&Schedule { max_regrasps: 0, ..s }, &none, -0.2, side), None);
     }
 
     #[test]

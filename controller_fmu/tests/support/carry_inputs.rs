@@ -14,6 +14,8 @@ pub fn params() -> Params {
     let mut p = Params::default();
     p.failure.max_slip = 10.0;
     p.failure.drop_distance = 10.0;
+    // Above the synthetic parcel's 0.1 rad turn: its carry runs on without a regrasp.
+    p.schedule.regrasp_turn = 0.2;
     p
 }
 
