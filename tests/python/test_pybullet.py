@@ -151,7 +151,7 @@ def test_the_thesis_failed_cell_succeeds_on_pybullet(tmp_path):
 def test_spinning_friction_holds_the_parcel(tmp_path):
     """Bullet's spinning friction is what keeps the squeezed parcel from turning about the line
     through the contacts: the default episode's carry tilt is 0.20° with the scene's μ_t and
-    8.4° with none (measured; 0.44° and 8.7° before session 18's regrasp and set-down changes; 1.5° and 25.7° at the configured tool pitch, before the
+    8.4° with none (measured, regrasps off; 1.5° and 25.7° at the configured tool pitch, before the
     limit-aware timing chose a steeper one for the 2 s carry). The regrasps are off: from a 4°
     turn they would set the parcel down and grasp it again (4.0° without μ_t)."""
     xml, cosim = scene(tmp_path, "[controller.schedule]\nmax_regrasps = 0\n")
