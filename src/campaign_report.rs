@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 21] = [
+pub const FIXES: [Fix; 22] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -773,6 +773,22 @@ pub const FIXES: [Fix; 21] = [
         ablation: "force_closure.regrasp_turn_as_slip = true",
         ablate: |p| p.force_closure.regrasp_turn_as_slip = true,
         test: "a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "a3-contact-reaction",
+        class: "Arms unwinding as a squeeze lets go",
+        mode: "velocity_limit",
+        cause: "The A3 hold's feedforward reacted to the chain's accelerations M₆⁻¹(τ₆ − b₆), which counted the push of up to 300 N on the \
+                parcel as if it accelerated the chain, and left out A3's own share of that push, J_3ᵀ W: the PD made up the difference \
+                with A3 deflected (4.6° in replay 153), and as a regrasp let go of the squeeze A3 swung back in 0.2 s, the chain holding \
+                the tool still with A5 and A7 turning against it, A7 past its datasheet speed (the largest class, regrasp A7 stops)",
+        fix: "The chain's acceleration leaves out the push W = A_b f (f the measured normal force), which the parcel holds, and A3's \
+              feedforward carries J_3ᵀ W (`hybrid.a3_contact_reaction`). All 2 000 `warehouse` parcels: 286 failures without, 260 \
+              with (regrasp A7 stops 44 to 17); with the commanded push for the measured one, 262",
+        ablation: "hybrid.a3_contact_reaction = false",
+        ablate: |p| p.hybrid.a3_contact_reaction = false,
+        test: "an_arm_does_not_unwind_as_its_squeeze_lets_go",
     },
 ];
 

@@ -28,6 +28,13 @@ pub fn for_each_column(s: &Sample, mut f: impl FnMut(&dyn Fn(&mut String), f64))
             f(&|w| write!(w, "arm{}.tau_applied[{}]", arm + 1, j + 1).unwrap(), *t);
         }
     }
+    // The parcel as it is, beside the sensed `parcel.position` and `parcel.quat` above.
+    for (k, x) in s.sensors.parcel_position.iter().enumerate() {
+        f(&|w| write!(w, "true.parcel.position[{}]", k + 1).unwrap(), *x);
+    }
+    for (k, x) in s.sensors.parcel_quat.iter().enumerate() {
+        f(&|w| write!(w, "true.parcel.quat[{}]", k + 1).unwrap(), *x);
+    }
     f(&|w| w.push_str("parcel_link_contacts"), s.sensors.parcel_link_contacts as f64);
 }
 

@@ -492,3 +492,16 @@ fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
         assert_eq!(s.regrasps, 0, "episode {index} was grasped again");
     }
 }
+
+/// A3's share of the squeeze. The locked-A3 chain holds A3 with a feedforward that reacts to the
+/// chain's accelerations, and it counted the push of up to 300 N on the parcel as accelerating
+/// the chain while leaving out A3's own share of it, J_3ᵀ W; the hold's PD made up the
+/// difference with A3 deflected by up to 4.6°, and as a regrasp let go of the squeeze A3 swung
+/// back, A5 and A7 turning against it to hold the tool, A7 past its datasheet speed (11.8 kg,
+/// 275; 9.5 kg, 434). The chain's acceleration now leaves the push out and A3 carries its share
+/// (`hybrid.a3_contact_reaction`).
+#[test]
+fn an_arm_does_not_unwind_as_its_squeeze_lets_go() {
+    let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
+    warehouse_saved(&[(275, 11.830), (434, 9.526)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
+}

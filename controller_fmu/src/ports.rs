@@ -279,6 +279,7 @@ pub static PORTS: &[Port] = &[
     real!(param "hybrid.integral_limit", SCALAR, None, "Bound on each component of the pose-error integral (rad.s or m.s)", |d, _| d.params.hybrid.integral_limit),
     real!(param "hybrid.force_integral_limit", SCALAR, Some("N.s"), "Bound on the force-error integral", |d, _| d.params.hybrid.force_integral_limit),
     real!(param "hybrid.a3_hold_ratio", SCALAR, None, "Bound on the A3 hold's gain as a multiple of A3's inertia with the chain's joints free (0: scaled by M33 alone)", |d, _| d.params.hybrid.a3_hold_ratio),
+    boolean!(param "hybrid.a3_contact_reaction", SCALAR, "The A3 hold's feedforward carries A3's share of the fingertip's measured push, which the chain's acceleration leaves out", |d, _| d.params.hybrid.a3_contact_reaction),
     boolean!(param "hybrid.unilateral_force", SCALAR, "The force integral may take the push back to zero but never pull the fingertip off the face", |d, _| d.params.hybrid.unilateral_force),
     real!(param "joint.kp", SCALAR, Some("1/s2"), "Joint-space K_p (acceleration level)", |d, _| d.params.joint.kp),
     real!(param "joint.kd", SCALAR, Some("1/s"), "Joint-space K_d (acceleration level)", |d, _| d.params.joint.kd),

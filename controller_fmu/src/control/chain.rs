@@ -6,7 +6,7 @@
 use nalgebra::{SMatrix, SVector, Vector6};
 
 use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_singular_value};
-use super::hybrid::{HybridError, HybridState, HybridTarget, hybrid_torques};
+use super::hybrid::{HybridError, HybridState, HybridTarget, constraint_body, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::Params;
 use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS};
@@ -105,11 +105,14 @@ pub fn task_space_torques(
             let r = hybrid_torques(gains, state, &dynamics, &factor, target, None, h)?;
             let (mut ff, mut fb) = scatter_torques(&r, &LOCKED_A3_DOFS);
             // A3 held at 0: its torque carries the reaction of the other joints' commanded
-            // accelerations, M_3j θ̈_j with θ̈ = M₆⁻¹(τ₆ − b₆), so that A3 does not move even
-            // above the PD's bandwidth (a PD alone lets the arm's effective inertia drop by the
-            // A3 coupling, and the 240 Hz loop then rings), plus a PD on its residual angle.
-            let qdd = scatter(&factor.solve(&(r.total - dynamics.bias)), &LOCKED_A3_DOFS);
-            ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd)[0];
+            // accelerations, M_3j θ̈_j with θ̈ = M₆⁻¹(τ₆ − b₆ − J₆ᵀ W), so that A3 does not move
+            // even above the PD's bandwidth (a PD alone lets the arm's effective inertia drop by
+            // the A3 coupling, and the 240 Hz loop then rings), and its share J_3ᵀ W of the
+            // fingertip's push W on the parcel, which the parcel holds and no joint accelerates
+            // by; plus a PD on its residual angle.
+            let push = contact_push(gains, &dynamics, target);
+            let qdd = scatter(&factor.solve(&(r.total - dynamics.bias - dynamics.jacobian_body.tr_mul(&push))), &LOCKED_A3_DOFS);
+            ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd)[0] + eval.jacobian_body.column(A3).dot(&push);
             fb[A3] = a3_hold_inertia(&eval.mass_matrix, &factor, gains.a3_hold_ratio) * (-j.kp * eval.q[A3] - j.kd * eval.qd[A3]);
             Ok(ArmTorques { feedforward: ff, feedback: fb, pose_error: Some(r.pose_error), sigma_min: sigma(&|| smallest_singular_value(&dynamics.jacobian_body)) })
         }
@@ -121,6 +124,15 @@ pub fn task_space_torques(
             let (ff, _) = scatter_torques(&r, &FULL7_DOFS);
             Ok(ArmTorques { feedforward: ff, feedback: r.total - ff, pose_error: Some(r.pose_error), sigma_min: sigma(&|| smallest_singular_value(&dynamics.jacobian_body)) })
         }
+    }
+}
+
+/// The fingertip's push on the parcel as a body wrench, W = A_b f with f the measured normal
+/// force (0 off the face, and with `hybrid.a3_contact_reaction` off).
+fn contact_push<const N: usize>(gains: &super::hybrid::HybridGains, arm: &super::hybrid::ArmDynamics<N>, target: &HybridTarget) -> Vector6<f64> {
+    match target.push_direction {
+        Some(d) if gains.a3_contact_reaction => constraint_body(&crate::model::se3::rotation(&arm.pose), &d) * target.measured_force,
+        _ => Vector6::zeros(),
     }
 }
 

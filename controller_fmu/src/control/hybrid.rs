@@ -54,6 +54,10 @@ pub struct HybridGains {
     /// the thesis). The chain turns the hold's torque into an A3 acceleration M₃₃/S times the
     /// PD's, and S falls toward 0 where A2 → 0 makes A1 and A3 coaxial.
     pub a3_hold_ratio: f64,
+    /// The A3 hold's feedforward carries A3's share of the fingertip's push on the parcel,
+    /// J_b,3ᵀ A_b f with f the measured normal force, and leaves the push out of the chain's
+    /// acceleration it reacts to: the parcel holds the push (not in the thesis).
+    pub a3_contact_reaction: bool,
 }
 
 impl HybridGains {
@@ -69,6 +73,7 @@ impl HybridGains {
         force_integral_limit: 1000.0,
         unilateral_force: false,
         a3_hold_ratio: 0.0,
+        a3_contact_reaction: false,
     };
 }
 
@@ -102,6 +107,7 @@ impl Default for HybridGains {
             force_integral_limit: 2.0,
             unilateral_force: true,
             a3_hold_ratio: 8.0,
+            a3_contact_reaction: true,
         }
     }
 }
