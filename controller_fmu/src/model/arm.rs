@@ -7,7 +7,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Matrix4, SVector, Vector3};
 
 use super::error::ModelError;
-use super::se3::{is_rigid_transform, rotation, translation};
+use super::se3::{is_rigid_transform, rotation, trans_inv, translation};
 use super::urdf::{ChainMode, DEFAULT_TIP, SerialChain};
 use super::IIWA14_URDF;
 
@@ -39,21 +39,71 @@ impl<const N: usize> Limits<N> {
     }
 }
 
-/// A joint's screw axis at θ = 0 in {s}: unit direction ω̂ and a point q on it.
+/// The axis a joint turns about, in its own frame (the child link's).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct JointAxis {
-    pub(super) omega: Vector3<f64>,
-    pub(super) point: Vector3<f64>,
+pub(super) enum JointAxis {
+    /// `sign · e_index`, as URDFs mostly give it: the turn mixes two of the frame's columns.
+    Coordinate { index: usize, sign: f64 },
+    /// Any other unit axis.
+    General(Vector3<f64>),
 }
 
-/// A body's inertia: mass, its CoM frame `M_i` at θ = 0 in {s}, and the rotational inertia about
-/// the CoM in {i}'s axes (and its diagonal when it is diagonal, as the iiwa's URDF gives them:
+impl JointAxis {
+    /// The axis of a unit vector.
+    fn of(axis: &Vector3<f64>) -> Self {
+        match (0..3).find(|&k| (0..3).all(|j| (j == k) == (axis[j] != 0.0))) {
+            Some(index) => Self::Coordinate { index, sign: axis[index].signum() },
+            None => Self::General(*axis),
+        }
+    }
+
+    /// Turns the frame rotation `r` by θ about the axis, `r e^{[a]θ}`, and returns the axis in
+    /// the frame `r` maps to, `w = r a` (the same before and after the turn).
+    #[inline]
+    pub(super) fn turn(&self, r: &mut Matrix3<f64>, theta: f64) -> Vector3<f64> {
+        let (s, c) = theta.sin_cos();
+        match *self {
+            Self::Coordinate { index, sign } => {
+                // About e_k, with (k, a, b) cyclic: e_a → c e_a + s e_b, e_b → c e_b − s e_a.
+                let (a, b) = ((index + 1) % 3, (index + 2) % 3);
+                let s = sign * s;
+                let (ra, rb) = (r.column(a).into_owned(), r.column(b).into_owned());
+                r.set_column(a, &(ra * c + rb * s));
+                r.set_column(b, &(rb * c - ra * s));
+                r.column(index) * sign
+            }
+            Self::General(axis) => {
+                // Rodrigues, e^{[a]θ} = c I + s [a] + (1 − c) a aᵀ, and r [a] = [w] r:
+                // r e^{[a]θ} = c r + s [w] r + (1 − c) w aᵀ, column by column.
+                let w = *r * axis;
+                let mut turned = Matrix3::zeros();
+                for k in 0..3 {
+                    let rk = r.column(k).into_owned();
+                    turned.set_column(k, &(rk * c + w.cross(&rk) * s + w * ((1.0 - c) * axis[k])));
+                }
+                *r = turned;
+                w
+            }
+        }
+    }
+}
+
+/// A moving joint: its frame (the child link's) at θ = 0 in the previous moving joint's frame
+/// (or the base's), fixed and locked joints between them folded in, and its axis.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Joint {
+    pub(super) placement_rotation: Matrix3<f64>,
+    pub(super) placement_translation: Vector3<f64>,
+    pub(super) axis: JointAxis,
+}
+
+/// A body's inertia: mass, its CoM in its joint's frame, and the rotational inertia about the
+/// CoM in that frame's axes (and its diagonal when it is diagonal, as the iiwa's URDF gives them:
 /// turning it into {s} then costs half the products).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Body {
     pub(super) mass: f64,
-    pub(super) rotation_home: Matrix3<f64>,
-    pub(super) com_home: Vector3<f64>,
+    pub(super) com: Vector3<f64>,
     pub(super) inertia: Matrix3<f64>,
     pub(super) inertia_diagonal: Option<Vector3<f64>>,
 }
@@ -71,10 +121,11 @@ pub(super) struct Body {
 #[derive(Clone, Debug)]
 pub struct Arm<const N: usize> {
     pub(super) chain: SerialChain,
-    pub(super) axes: [JointAxis; N],
+    pub(super) joints: [Joint; N],
     pub(super) bodies: [Body; N],
-    pub(super) home_rotation: Matrix3<f64>,
-    pub(super) home_translation: Vector3<f64>,
+    /// The tip frame in the last joint's frame.
+    pub(super) tip_rotation: Matrix3<f64>,
+    pub(super) tip_translation: Vector3<f64>,
     pub(super) limits: Limits<N>,
     pub(super) base: Matrix4<f64>,
     pub(super) gravity_world: Vector3<f64>,
@@ -99,20 +150,20 @@ impl<const N: usize> Arm<N> {
                 return Err(ModelError::DegenerateInertia { joint: j.name.clone() });
             }
         }
-        let axes = std::array::from_fn(|i| {
-            let s = &joints[i].screw_space;
-            let omega = Vector3::new(s[0], s[1], s[2]);
-            let v = Vector3::new(s[3], s[4], s[5]);
-            // v = −ω × q = q × ω; the point on the axis nearest the origin is q = ω × v.
-            JointAxis { omega, point: omega.cross(&v) }
+        // Each joint's frame in the previous one's at θ = 0.
+        let parent_frame = |i: usize| if i == 0 { Matrix4::identity() } else { joints[i - 1].link_frame };
+        let placements: [Matrix4<f64>; N] = std::array::from_fn(|i| trans_inv(&parent_frame(i)) * joints[i].link_frame);
+        let joint_models = std::array::from_fn(|i| Joint {
+            placement_rotation: rotation(&placements[i]),
+            placement_translation: translation(&placements[i]),
+            axis: JointAxis::of(&joints[i].axis),
         });
         let bodies = std::array::from_fn(|i| {
             let inertia = joints[i].rotational_inertia();
             let diagonal = inertia == Matrix3::from_diagonal(&inertia.diagonal());
             Body {
                 mass: joints[i].mass(),
-                rotation_home: rotation(&joints[i].com_frame),
-                com_home: translation(&joints[i].com_frame),
+                com: translation(&(trans_inv(&joints[i].link_frame) * joints[i].com_frame)),
                 inertia,
                 inertia_diagonal: diagonal.then(|| inertia.diagonal()),
             }
@@ -124,12 +175,12 @@ impl<const N: usize> Arm<N> {
             velocity: limit(|l| l.velocity),
             effort: limit(|l| l.effort),
         };
-        let home = *chain.home();
+        let tip = trans_inv(&parent_frame(N)) * chain.home();
         Ok(Self {
-            axes,
+            joints: joint_models,
             bodies,
-            home_rotation: rotation(&home),
-            home_translation: translation(&home),
+            tip_rotation: rotation(&tip),
+            tip_translation: translation(&tip),
             limits,
             base: Matrix4::identity(),
             gravity_world: DEFAULT_GRAVITY,

@@ -1,5 +1,7 @@
-//! Forward kinematics by the product of exponentials and the space and body Jacobians
-//! (thesis eqs. 3.9–3.17; MR ch. 4–5), in one pass over the joints.
+//! Forward kinematics and the space and body Jacobians (thesis eqs. 3.9–3.17; MR ch. 4–5), in
+//! one pass over the joints' frames, each placed on the previous one and turned about its axis
+//! (the product of exponentials, computed link by link: a turn about a coordinate axis of the
+//! joint's own frame mixes two columns, where `e^{[S_i]θ_i}` in {s} is a full Rodrigues product).
 
 use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, SVector, Vector3};
 
@@ -101,7 +103,7 @@ impl<const N: usize> Kinematics<N> {
 }
 
 impl<const N: usize> Arm<N> {
-    /// Tip pose, Jacobians and link frames at θ, in one pass of N exponentials.
+    /// Tip pose, Jacobians and link frames at θ, in one pass over the joints.
     pub fn kinematics(&self, theta: &SVector<f64, N>) -> Kinematics<N> {
         let mut kin = Kinematics::zeros();
         self.kinematics_into(theta, &mut kin);
@@ -113,34 +115,24 @@ impl<const N: usize> Arm<N> {
     #[inline]
     pub(super) fn kinematics_into(&self, theta: &SVector<f64, N>, kin: &mut Kinematics<N>) {
         kin.theta = *theta;
-        // (r, p): the running product P_{i} = e^{[S₁]θ₁}⋯e^{[S_i]θ_i} as rotation and translation.
+        // (r, p): joint i's frame in {s}, T_i = T_{i−1} X_i e^{[a_i]θ_i} with X_i its placement
+        // on the previous joint's frame and a_i its axis in its own.
         let mut r = Matrix3::identity();
         let mut p = Vector3::zeros();
         for i in 0..N {
-            let axis = &self.axes[i];
-            // S_i(θ) = Ad_{P_{i−1}} S_i: direction w = R ω̂, through the moved point R q + p.
-            let w = r * axis.omega;
-            let q = r * axis.point + p;
+            let joint = &self.joints[i];
+            p += r * joint.placement_translation;
+            r *= joint.placement_rotation;
+            let w = joint.axis.turn(&mut r, theta[i]);
+            // S_i(θ): direction w through the joint frame's origin p.
             kin.jacobian_space.fixed_view_mut::<3, 1>(0, i).copy_from(&w);
-            kin.jacobian_space.fixed_view_mut::<3, 1>(3, i).copy_from(&q.cross(&w));
-            // P_i = P_{i−1} e^{[S_i]θ_i}, e^{[S_i]θ} = (R_e, (I − R_e) q) with Rodrigues'
-            // R_e = I + sin θ [ω̂] + (1 − cos θ) [ω̂]². As R [ω̂] = [w] R and [ω̂]² = ω̂ω̂ᵀ − I,
-            // R R_e = cos θ R + sin θ [w] R + (1 − cos θ) w ω̂ᵀ, column by column.
-            let (s, c) = theta[i].sin_cos();
-            let mut turned = Matrix3::zeros();
-            for k in 0..3 {
-                let rk = r.column(k).into_owned();
-                turned.set_column(k, &(rk * c + w.cross(&rk) * s + w * ((1.0 - c) * axis.omega[k])));
-            }
-            r = turned;
-            p = q - r * axis.point;
-            // Link frame T_si = P_i M_i.
-            let body = &self.bodies[i];
-            kin.link_rotation[i] = r * body.rotation_home;
-            kin.link_com[i] = r * body.com_home + p;
+            kin.jacobian_space.fixed_view_mut::<3, 1>(3, i).copy_from(&p.cross(&w));
+            // Body i's CoM frame has its joint frame's axes.
+            kin.link_rotation[i] = r;
+            kin.link_com[i] = r * self.bodies[i].com + p;
         }
-        let r_sb = r * self.home_rotation;
-        let p_sb = r * self.home_translation + p;
+        let r_sb = r * self.tip_rotation;
+        let p_sb = r * self.tip_translation + p;
         kin.pose = transform(&r_sb, &p_sb);
         // T_world_base T_sb as rotation and translation, not a 4×4 product.
         let r_base = rotation(&self.base);
@@ -237,6 +229,38 @@ mod tests {
             for i in 0..7 {
                 let expected = reference::link_frame(arm.chain(), &theta, i);
                 assert!((kin.link_pose(i) - expected).amax() < 1e-13);
+            }
+        }
+    }
+
+    /// Axes other than the iiwa's +z in their own frames (oblique, negative, along x), behind
+    /// turned origins and a fixed joint: the link-by-link turns against the textbook PoE.
+    #[test]
+    fn any_joint_axis_matches_the_product_of_exponentials() {
+        let link = |name: &str| format!(r#"<link name="{name}"><inertial><origin xyz="0.01 0.02 0.1"/><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.2" iyz="0" izz="0.3"/></inertial></link>"#);
+        let joint = |name: &str, parent: &str, child: &str, kind: &str, origin: &str, axis: &str| {
+            format!(r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><origin {origin}/><axis xyz="{axis}"/><limit lower="-2" upper="2" effort="10" velocity="1"/></joint>"#)
+        };
+        let urdf = format!(
+            r#"<robot name="t"><link name="base"/>{}{}{}{}{}{}{}{}</robot>"#,
+            link("a"),
+            link("b"),
+            link("c"),
+            link("d"),
+            joint("j1", "base", "a", "revolute", r#"xyz="0 0 0.1" rpy="0.3 0 0""#, "0 0.6 0.8"),
+            joint("j2", "a", "b", "revolute", r#"xyz="0.1 0 0.2" rpy="1.5707963267948966 0 3.141592653589793""#, "0 0 -1"),
+            joint("j3", "b", "c", "fixed", r#"xyz="0 0.1 0" rpy="0 0.2 0""#, "1 0 0"),
+            joint("j4", "c", "d", "revolute", r#"xyz="0 0 0.3" rpy="0 0 0.7""#, "1 0 0"),
+        );
+        let arm = Arm::<3>::from_urdf_str(&urdf, "d", ChainMode::Full7).expect("three joints");
+        let mut rng = ChaCha8Rng::seed_from_u64(14);
+        for _ in 0..100 {
+            let theta = reference::random_theta(&arm, &mut rng);
+            let kin = arm.kinematics(&theta);
+            assert!((kin.pose() - reference::fkin_space(arm.chain(), &theta)).amax() < 1e-14);
+            assert!((kin.jacobian_body() - reference::jacobian_body(arm.chain(), &theta)).amax() < 1e-14);
+            for i in 0..3 {
+                assert!((kin.link_pose(i) - reference::link_frame(arm.chain(), &theta, i)).amax() < 1e-14);
             }
         }
     }

@@ -91,6 +91,8 @@ pub struct ChainJoint {
     pub lumped_links: Vec<String>,
     /// Position, velocity and torque limits.
     pub limits: JointLimits,
+    /// The joint's unit axis in its child link frame, as the URDF gives it (normalised).
+    pub axis: Vector3<f64>,
     /// Screw axis in the space (base) frame at θ = 0, `S_i = [ω̂; −ω̂ × q]`.
     pub screw_space: Vector6<f64>,
     /// Screw axis in the tip frame at θ = 0, `B_i = Ad_{M⁻¹} S_i`.
@@ -167,6 +169,7 @@ struct BodyBuilder {
     link: String,
     lumped_links: Vec<String>,
     limits: JointLimits,
+    axis: Vector3<f64>,
     screw_space: Vector6<f64>,
     link_frame: Matrix4<f64>,
     inertia: Inertia10,
@@ -342,13 +345,15 @@ impl SerialChain {
                 if norm <= 1e-12 || !norm.is_finite() {
                     return Err(ModelError::InvalidAxis { joint: joint.name.clone() });
                 }
-                let w = rotation(&frame) * (axis / norm);
+                let axis = axis / norm;
+                let w = rotation(&frame) * axis;
                 let q = translation(&frame);
                 bodies.push(BodyBuilder {
                     name: joint.name.clone(),
                     link: joint.child.link.clone(),
                     lumped_links: Vec::new(),
                     limits,
+                    axis,
                     screw_space: stack(&w, &(-w.cross(&q))),
                     link_frame: frame,
                     inertia: Inertia10::ZERO,
@@ -387,6 +392,7 @@ impl SerialChain {
                     link: b.link,
                     lumped_links: b.lumped_links,
                     limits: b.limits,
+                    axis: b.axis,
                     screw_space: b.screw_space,
                     screw_body: home_inv_ad * b.screw_space,
                     link_frame: b.link_frame,
