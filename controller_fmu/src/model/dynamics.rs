@@ -8,7 +8,8 @@
 //! * g(θ) from the composite masses and first moments, `g_i = −S_iᵀ [hᶜ_i × g; mᶜ_i g]`: the
 //!   torque that holds the arm against gravity, `∂P/∂θ` (eq. 3.20), MuJoCo's `qfrc_bias` at θ̇ = 0;
 //! * c(θ, θ̇) and inverse dynamics by recursive Newton–Euler in {s} (Featherstone's spatial form
-//!   of MR §8.3), gravity entering as a base acceleration `[0; −g]`.
+//!   of MR §8.3, each body's wrench by Newton and Euler about its CoM), gravity entering as a
+//!   base acceleration `[0; −g]`.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
@@ -16,7 +17,7 @@ use super::arm::{Arm, Body};
 use super::error::SingularError;
 use super::kinematics::Kinematics;
 use super::linalg::Cholesky;
-use super::se3::{ad_mul, ad_transpose_mul, angular, linear, stack};
+use super::se3::{ad_mul, angular, linear, stack};
 
 /// The kinematics at θ plus the joint-space dynamics that depend on θ alone: M(θ) and g(θ).
 /// Computed by [`Arm::state`]; allocation-free. The Cholesky factor of M is made only by what
@@ -230,15 +231,19 @@ impl<const N: usize> Arm<N> {
         self.state(theta).gravity_forces
     }
 
-    /// Body i's spatial momentum in {s} for a twist V = [ω; v] of its frame:
-    /// `[I ω + c × p; p]`, `p = m (v + ω × c)`. Inlined: called twice per joint in the RNEA,
-    /// and as a call it was a third of the Coriolis forces' cost.
+    /// The wrench in {s} that gives body i the twist V = [ω; v] and acceleration V̇ = [ω̇; a]
+    /// of its frame, `𝓘 V̇ − ad_Vᵀ 𝓘 V`, by Newton and Euler about its CoM c:
+    /// `f = m (a + ω̇ × c + ω × (v + ω × c))` (the CoM's acceleration),
+    /// `I ω̇ + ω × I ω + c × f`: a third fewer products than the spatial form. Inlined: called
+    /// once per joint in the RNEA.
     #[inline(always)]
-    fn momentum(&self, state: &ModelState<N>, i: usize, twist: &Vector6<f64>) -> Vector6<f64> {
+    fn body_wrench(&self, state: &ModelState<N>, i: usize, twist: &Vector6<f64>, accel: &Vector6<f64>) -> Vector6<f64> {
         let c = state.kinematics.link_com[i];
-        let w = angular(twist);
-        let p = (linear(twist) + w.cross(&c)) * self.bodies[i].mass;
-        stack(&(state.link_inertia[i] * w + c.cross(&p)), &p)
+        let inertia = &state.link_inertia[i];
+        let (w, dw) = (angular(twist), angular(accel));
+        let com_velocity = linear(twist) + w.cross(&c);
+        let f = (linear(accel) + dw.cross(&c) + w.cross(&com_velocity)) * self.bodies[i].mass;
+        stack(&(inertia * dw + w.cross(&(inertia * w)) + c.cross(&f)), &f)
     }
 
     /// Inverse dynamics by recursive Newton–Euler (MR §8.3, in {s}):
@@ -283,8 +288,7 @@ impl<const N: usize> Arm<N> {
             if let Some(qdd) = theta_ddot {
                 accel += s * qdd[i];
             }
-            let h = self.momentum(state, i, &twist);
-            wrench[i] = self.momentum(state, i, &accel) - ad_transpose_mul(&twist, &h);
+            wrench[i] = self.body_wrench(state, i, &twist, &accel);
         }
         let mut transmitted = Vector6::zeros();
         let mut tau = SVector::<f64, N>::zeros();
