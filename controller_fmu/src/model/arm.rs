@@ -58,8 +58,9 @@ impl JointAxis {
     }
 
     /// Turns the frame rotation `r` by θ about the axis, `r e^{[a]θ}`, and returns the axis in
-    /// the frame `r` maps to, `w = r a` (the same before and after the turn).
-    #[inline]
+    /// the frame `r` maps to, `w = r a` (the same before and after the turn). Inlined: as a
+    /// call, `r` went through memory.
+    #[inline(always)]
     pub(super) fn turn(&self, r: &mut Matrix3<f64>, theta: f64) -> Vector3<f64> {
         let (s, c) = theta.sin_cos();
         match *self {
