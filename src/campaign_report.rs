@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 22] = [
+pub const FIXES: [Fix; 23] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -789,6 +789,22 @@ pub const FIXES: [Fix; 22] = [
         ablation: "hybrid.a3_contact_reaction = false",
         ablate: |p| p.hybrid.a3_contact_reaction = false,
         test: "an_arm_does_not_unwind_as_its_squeeze_lets_go",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "centred-carry",
+        class: "Long parcels carried past a base",
+        mode: "unreachable",
+        cause: "A parcel up to 0.45 m long picked up to 0.2 m off the place's x: the straight carry passes the nearer base half-way along x, \
+                its face about 0.4 m from that shoulder at the lift's top, where every tool aim folds A4 to its limit (the grasp at the pick \
+                is reached with the tool yawed; all 70 `unreachable` episodes of 2 000 failed so)",
+        fix: "When no aim reaches with the straight carry, the carry's x reaches the place's by mid-way (a quintic in x over the path's \
+              first half, `trajectory.x_settle` = `fallback_x_settle` = 0.5), so the parcel passes between the bases centred. All 2 000 \
+              `warehouse` parcels: 260 failures without, 192 with (the 70 `unreachable` to 0, 2 of them stopped at A4; no other \
+              episode changes)",
+        ablation: "fallback_x_settle = 0.0",
+        ablate: |p| p.fallback_x_settle = 0.0,
+        test: "a_long_parcel_picked_off_to_one_side_is_carried_centred_first",
     },
 ];
 

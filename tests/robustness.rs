@@ -392,11 +392,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 129 and 31). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 23 and 110). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(129, 9.263), (31, 3.466)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(23, 9.377), (110, 2.489)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -406,8 +406,7 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 /// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
 /// changed its carry). An episode now runs to its end and is judged there: episode 96 without
 /// regrasps, 8.0 s against the first 400's median 6.5 s, is placed (97 until the regrasp at 4°). Each regrasp lengthens the
-/// episode too, by what the master allows on top (episode 21: three regrasps, 17.9 s, placed; 435 until the third regrasp, 485 until the `fastest` timing's acceleration
-/// margins).
+/// episode too, by what the master allows on top (episode 485: three regrasps, 17.5 s, placed).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
@@ -417,8 +416,8 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
     assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 21))).expect("runs").summary;
-    assert!(s.success && s.regrasps == 3 && s.sim_time_s > 17.5, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 485))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 3 && s.sim_time_s > 17.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
@@ -434,14 +433,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 58, 163 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 58, 173 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(58, 6.544), (163, 11.434), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(58, 6.544), (173, 8.304), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -504,4 +503,21 @@ fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
 fn an_arm_does_not_unwind_as_its_squeeze_lets_go() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
     warehouse_saved(&[(275, 11.830), (434, 9.526)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
+}
+
+/// The centred carry. A long parcel picked off to one side is reached at the pick with the tool
+/// yawed, but the straight carry passes the nearer base with its face about 0.4 m from the
+/// shoulder, where every aim folds A4 to its limit: 34 (0.39 m long at x = 0.19 m) and 80
+/// (0.44 m at x = −0.20 m) were refused as unreachable. The carry now centres the parcel on
+/// the place's x by mid-way when the straight one does not reach (`fallback_x_settle`).
+#[test]
+fn a_long_parcel_picked_off_to_one_side_is_carried_centred_first() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass) in [(34, 5.712), (80, 6.959)] {
+        let mut sc = envelope.scenario(&envelope.draw(1, index));
+        sc.controller.fallback_x_settle = 0.0;
+        let refused = run_scenario(&sc).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(refused.contains("cannot reach") && refused.contains("no other tool aim"), "episode {index} with the straight carry: {refused}");
+        saved_by_the_fix(&envelope, index, mass, |_| {}, |_| {});
+    }
 }

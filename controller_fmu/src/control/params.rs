@@ -41,6 +41,9 @@ pub struct Params {
     /// How far the plan may turn the tool's horizontal part from the base's direction toward
     /// the push when no pitch reaches in the base's plane (rad; 0: never).
     pub max_tool_yaw: f64,
+    /// When no tool aim reaches with the configured carry, the carry's x reaches the place's by
+    /// this path parameter instead (`trajectory.x_settle`; 0: never).
+    pub fallback_x_settle: f64,
     /// The fixed timing takes the first tool aim that keeps every phase's duration and whose
     /// carry keeps the chain Jacobian's smallest singular value at least this, else the best
     /// conditioned of those that keep the durations (0: the first that keeps them).
@@ -87,6 +90,7 @@ impl Default for Params {
             fingertip_radius: 0.04,
             tool_pitch: 0.2,
             max_tool_yaw: 2.4,
+            fallback_x_settle: 0.5,
             min_carry_sigma: 0.15,
             force_closure: ForceClosureParams::default(),
             squeeze_mass: SqueezeMass::Fixed,
@@ -142,6 +146,7 @@ impl Params {
             ("fingertip_radius", &[self.fingertip_radius], Bound::Positive),
             ("tool_pitch", &[self.tool_pitch], Bound::Finite),
             ("max_tool_yaw", &[self.max_tool_yaw], Bound::NonNegative),
+            ("fallback_x_settle", &[self.fallback_x_settle], Bound::UnitInterval),
             ("min_carry_sigma", &[self.min_carry_sigma], Bound::NonNegative),
             ("force_closure.mu", &[fc.mu], Bound::Positive),
             ("force_closure.safety", &[fc.safety], Bound::AtLeastOne),
@@ -176,6 +181,7 @@ impl Params {
             ("trajectory.duration", &[t.duration], Bound::Positive),
             ("trajectory.sine_x_amplitude", &[t.sine_x_amplitude], Bound::Finite),
             ("trajectory.sine_x_periods", &[t.sine_x_periods], Bound::Finite),
+            ("trajectory.x_settle", &[t.x_settle], Bound::UnitIntervalOpen),
             ("estimator.filter_gain", &[self.estimator.filter_gain], Bound::UnitInterval),
             ("estimator.min_regressor", &[self.estimator.min_regressor], Bound::NonNegative),
             ("estimator.prior_mass_kg", &[self.estimator.prior_mass_kg], Bound::NonNegative),

@@ -165,6 +165,33 @@ impl Plan {
             bounds,
             via_q: None,
         };
+        // A long parcel picked off to one side passes a base with its face within a forearm of
+        // the shoulder: when no aim reaches with the configured carry, the carry centres the
+        // parcel on the place's x first.
+        let paths = match plan.choose_aims() {
+            Ok(paths) => paths,
+            Err(mut e) if params.fallback_x_settle > 0.0 && params.fallback_x_settle < params.trajectory.x_settle => {
+                plan.params.trajectory.x_settle = params.fallback_x_settle;
+                match plan.choose_aims() {
+                    Ok(paths) => paths,
+                    Err(_) => {
+                        if let ParamError::Unreachable { reason, .. } = &mut e {
+                            reason.push_str(", nor with the carry centred first");
+                        }
+                        return Err(e);
+                    }
+                }
+            }
+            Err(e) => return Err(e),
+        };
+        plan.via_q = plan.via_configurations();
+        plan.time_phases(&paths)?;
+        Ok(plan)
+    }
+
+    /// Each arm's tool aim, pre-grasp configuration and paths for the plan's trajectory.
+    fn choose_aims(&mut self) -> Result<[ArmPaths; 2], ParamError> {
+        let params = self.params;
         // Each arm's aim: the first candidate that reaches the whole task, unless its paths
         // need a stretch (fixed) or for the fastest timing, where the candidate whose paths
         // are quickest inside the limits wins (before stretching, use what the arm offers).
@@ -180,10 +207,10 @@ impl Plan {
                 if aim.yaw != 0.0 && best.is_some() {
                     break;
                 }
-                let candidate = plan.check_reach(arm, aim).and_then(|q| Ok((q, plan.arm_paths(arm, aim, &q)?)));
+                let candidate = self.check_reach(arm, aim).and_then(|q| Ok((q, self.arm_paths(arm, aim, &q)?)));
                 match candidate {
                     Ok((q, arm_paths)) => {
-                        let (score, as_asked) = plan.timed_score(&arm_paths);
+                        let (score, as_asked) = self.timed_score(&arm_paths);
                         let sigma = arm_paths.carry_sigma_min();
                         if as_asked && best_asked.as_ref().is_none_or(|b| sigma > b.0) {
                             best_asked = Some((sigma, aim, q, arm_paths));
@@ -201,7 +228,7 @@ impl Plan {
             }
             match best_asked.or(best) {
                 Some((_, aim, q, arm_paths)) => {
-                    (plan.pregrasp_q[arm], plan.tool_aim[arm]) = (q, aim);
+                    (self.pregrasp_q[arm], self.tool_aim[arm]) = (q, aim);
                     paths[arm] = Some(arm_paths);
                 }
                 None => {
@@ -213,10 +240,8 @@ impl Plan {
                 }
             }
         }
-        plan.via_q = plan.via_configurations();
         let [Some(a), Some(b)] = paths else { unreachable!("both arms have paths") };
-        plan.time_phases(&[a, b])?;
-        Ok(plan)
+        Ok([a, b])
     }
 
     /// Sample `arm`'s approach, carry and retreat with the tool aimed by `aim` from the
@@ -689,6 +714,25 @@ mod tests {
         let e = Plan::new(Params { max_tool_yaw: 0.0, ..p }, crate::model::IIWA14_URDF).unwrap_err();
         assert!(matches!(e, ParamError::Unreachable { arm: 2, .. }), "{e}");
         assert!(e.to_string().contains("no other tool aim"), "{e}");
+    }
+
+    /// `warehouse` episode 1405 (seed 1): a 0.449 m long parcel at x = 0.195 m. Its +x face is
+    /// reached at the pick with the tool yawed, but the straight carry passes arm 2's base with
+    /// the face 0.4 m from the shoulder, where every aim folds A4 to its limit; centred on the
+    /// place's x by mid-way, the carry passes between the bases.
+    #[test]
+    fn a_long_parcel_off_to_one_side_is_carried_centred_first() {
+        let size = [0.449, 0.3, 0.3];
+        let mut p = Params::default().with_parcel_on_floor(size, [0.1948, -0.4], [0.0, 0.4]);
+        (p.parcel_size, p.trajectory.timing) = (size, TimingMode::Fastest);
+        let plan = Plan::new(p, crate::model::IIWA14_URDF).expect("reachable centred first");
+        assert_eq!(plan.params.trajectory.x_settle, p.fallback_x_settle);
+        let e = Plan::new(Params { fallback_x_settle: 0.0, ..p }, crate::model::IIWA14_URDF).unwrap_err();
+        assert!(matches!(e, ParamError::Unreachable { arm: 2, .. }), "{e}");
+        // A parcel the straight carry reaches keeps it.
+        let near = Params::default().with_parcel_on_floor(size, [0.05, -0.4], [0.0, 0.4]);
+        let plan = Plan::new(Params { parcel_size: size, ..near }, crate::model::IIWA14_URDF).expect("reachable");
+        assert_eq!(plan.params.trajectory.x_settle, 1.0);
     }
 
     /// `thesis` episode 572 (seed 1): the first pitch whose phases all keep their durations

@@ -26,6 +26,10 @@ pub struct TrajectoryParams {
     pub sine_x_amplitude: f64,
     /// Number k of full sine periods in x over the path.
     pub sine_x_periods: f64,
+    /// The path parameter by which the parcel reaches the place's x: 1, x along the straight
+    /// line (the thesis); below 1, a quintic in x over `[0, x_settle]`, so that a parcel picked
+    /// off to one side passes between the bases centred.
+    pub x_settle: f64,
     /// How the phases are timed inside the limits (`fixed`: the durations asked for, stretched
     /// where the limits need it; `fastest`: time-optimal along the planned paths).
     pub timing: TimingMode,
@@ -40,6 +44,7 @@ impl Default for TrajectoryParams {
             duration: 2.0,
             sine_x_amplitude: 0.0,
             sine_x_periods: 1.0,
+            x_settle: 1.0,
             timing: TimingMode::Fixed,
         }
     }
@@ -101,11 +106,14 @@ impl TrajectoryParams {
             dp[i] = self.place[i] - self.pick[i];
             p[i] = self.pick[i] + dp[i] * s;
         }
-        p[0] += a * (w * s).sin();
-        dp[0] += a * w * (w * s).cos();
+        // x's share of the way: the straight line's s, or a quintic that ends at `x_settle`.
+        let (sigma, d_sigma, dd_sigma) = if self.x_settle < 1.0 { quintic_time_scaling(s, self.x_settle) } else { (s, 1.0, 0.0) };
+        let dx = dp[0];
+        p[0] = self.pick[0] + dx * sigma + a * (w * s).sin();
+        dp[0] = dx * d_sigma + a * w * (w * s).cos();
         p[2] += h * (PI * s).sin();
         dp[2] += h * PI * (PI * s).cos();
-        let ddp = [-a * w * w * (w * s).sin(), 0.0, -h * PI * PI * (PI * s).sin()];
+        let ddp = [dx * dd_sigma - a * w * w * (w * s).sin(), 0.0, -h * PI * PI * (PI * s).sin()];
         (p, dp, ddp)
     }
 }
@@ -190,10 +198,19 @@ mod tests {
 
     #[test]
     fn velocity_and_acceleration_are_the_derivatives_of_position() {
-        let traj = TrajectoryParams { sine_x_amplitude: 0.05, sine_x_periods: 2.0, ..Default::default() };
+        let straight = TrajectoryParams { sine_x_amplitude: 0.05, sine_x_periods: 2.0, ..Default::default() };
+        let settled = TrajectoryParams { pick: [0.19, -0.4, 0.1], x_settle: 0.5, ..straight };
+        for traj in [straight, settled] {
+            derivatives_match(&traj);
+        }
+    }
+
+    fn derivatives_match(traj: &TrajectoryParams) {
         let d = 1e-5;
-        for k in 1..40 {
-            let t = k as f64 * traj.duration / 40.0;
+        // Between the grid's points: at x_settle the jerk steps, and a central difference there
+        // is off by j·d/4.
+        for k in 0..40 {
+            let t = (k as f64 + 0.5) * traj.duration / 40.0;
             let (r, rp, rm) = (traj.reference(t), traj.reference(t + d), traj.reference(t - d));
             for i in 0..3 {
                 let v = (rp.position[i] - rm.position[i]) / (2.0 * d);
@@ -202,6 +219,20 @@ mod tests {
                 assert!((a - r.acceleration[i]).abs() < 1e-5, "a[{i}] at t={t}: {a} vs {}", r.acceleration[i]);
             }
         }
+    }
+
+    /// A parcel picked 0.19 m off the place's x: with `x_settle` 0.5 it is centred by mid-way,
+    /// where the straight line has it half-way, and y and z do not change.
+    #[test]
+    fn a_settled_path_reaches_the_place_x_by_its_settle_point() {
+        let straight = TrajectoryParams { pick: [0.19, -0.4, 0.1], ..Default::default() };
+        let settled = TrajectoryParams { x_settle: 0.5, ..straight };
+        let (mid, settled_mid) = (straight.path(0.5).0, settled.path(0.5).0);
+        assert!((mid[0] - 0.095).abs() < 1e-12 && settled_mid[0] == 0.0, "{mid:?} {settled_mid:?}");
+        assert_eq!((mid[1], mid[2]), (settled_mid[1], settled_mid[2]));
+        assert_eq!(settled.path(0.8).0[0], 0.0);
+        assert_eq!(settled.path(0.0).0, straight.pick);
+        assert!((settled.path(0.25).0[0] - 0.095).abs() < 1e-12, "half-way in x at a quarter of the path");
     }
 
     #[test]
