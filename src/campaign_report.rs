@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 23] = [
+pub const FIXES: [Fix; 21] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -609,19 +609,6 @@ pub const FIXES: [Fix; 23] = [
     },
     Fix {
         envelope: "warehouse",
-        slug: "turn-as-slip",
-        class: "Parcels turning between the fingertips",
-        mode: "velocity_limit",
-        cause: "With a torsional friction below the belief the squeeze the spin loop asks (sized with the believed μ_t) holds less moment than \
-                the parcel's weight exerts about the grasp axis; the parcel turned between the fingertips and dragged the tools",
-        fix: "A parcel turning away from its lift-off orientation (more than `force_closure.turn_onset`, faster than `turn_speed`) raises the \
-              squeeze as one sliding does",
-        ablation: "force_closure.turn_onset = 4.0",
-        ablate: |p| p.force_closure.turn_onset = 4.0,
-        test: "a_parcel_turning_between_the_fingertips_is_squeezed_harder",
-    },
-    Fix {
-        envelope: "warehouse",
         slug: "set-down-sag",
         class: "Heavy parcels meeting the floor before the set-down",
         mode: "velocity_limit",
@@ -633,20 +620,6 @@ pub const FIXES: [Fix; 23] = [
         ablation: "schedule.set_down_sag = false",
         ablate: |p| p.schedule.set_down_sag = false,
         test: "a_sagging_parcel_reaches_the_floor_only_in_the_set_down",
-    },
-    Fix {
-        envelope: "warehouse",
-        slug: "torsion-from-hold",
-        class: "Squeeze latched at a turn-rate spike",
-        mode: "velocity_limit",
-        cause: "The torsional squeeze was sized for the spin loop's whole demand, its damping term included; a camera sample moving the measured \
-                turn reads as a spike in the turn rate, the squeeze jumped by 18–41 % in one step, the slip floor kept it, and the jump in push \
-                spun a tool (A7)",
-        fix: "The squeeze is sized for the loop's holding terms (proportional and integral) only; the damping still acts in the moment \
-              (`force_closure.torsion_from_hold`)",
-        ablation: "force_closure.torsion_from_hold = false",
-        ablate: |p| p.force_closure.torsion_from_hold = false,
-        test: "a_turn_rate_spike_does_not_latch_the_squeeze",
     },
     Fix {
         envelope: "warehouse",
@@ -761,21 +734,6 @@ pub const FIXES: [Fix; 23] = [
     },
     Fix {
         envelope: "warehouse",
-        slug: "regrasp-turn",
-        class: "Regrasps squeezing harder for the turn they set down",
-        mode: "velocity_limit",
-        cause: "A regrasp sets the parcel down because it turned between the fingertips, and its first half kept the grip's loops, \
-                turn-as-slip among them: the turn went on as the parcel was lowered, the squeeze rose with it, and as the regrasp let go \
-                of the larger squeeze the contact drove A7 past its datasheet speed (82 of the 225 velocity stops of `warehouse`, the \
-                largest class, after the `fastest` timing's margins)",
-        fix: "A turn no longer counts as slip in the regrasp (`force_closure.regrasp_turn_as_slip = false`). All 2 000 `warehouse` parcels: \
-              447 failures with it, 429 without (regrasp A7 stops 82 to 56); turn-as-slip taken out everywhere gave 441",
-        ablation: "force_closure.regrasp_turn_as_slip = true",
-        ablate: |p| p.force_closure.regrasp_turn_as_slip = true,
-        test: "a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down",
-    },
-    Fix {
-        envelope: "warehouse",
         slug: "a3-contact-reaction",
         class: "Arms unwinding as a squeeze lets go",
         mode: "velocity_limit",
@@ -789,6 +747,23 @@ pub const FIXES: [Fix; 23] = [
         ablation: "hybrid.a3_contact_reaction = false",
         ablate: |p| p.hybrid.a3_contact_reaction = false,
         test: "an_arm_does_not_unwind_as_its_squeeze_lets_go",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "yaw-levelling",
+        class: "Parcels turned about the vertical between the fingertips",
+        mode: "turned",
+        cause: "Nothing held the parcel's yaw: the two fingertips' position loops give way across the push by different amounts as the \
+                carry brakes a heavy parcel (replay 1676, 8.8 kg: the tips 30 mm apart across the push at the carry's end, the parcel \
+                turned from −4° to −12°), and a regrasp's set-down may turn it (the same parcel, −0.3° to −4.5°); the cell wants it \
+                placed within 5° of how it lay",
+        fix: "The line between the fingertips' targets turns about the vertical against the parcel's yaw away from its yaw on the floor \
+              (γ̇ = −k ψ, `force_closure.yaw_level_rate` k = 1 1/s, as the pitch's levelling). All 2 000 `warehouse` parcels (with \
+              turning counted as slip and the torsional squeeze sized for the hold, both since taken out): 192 failures without, 160 \
+              with (`turned` 47 to 17, `missed_target` 55 to 64); k = 0.5 gave 167, k = 2 191",
+        ablation: "force_closure.yaw_level_rate = 0.0",
+        ablate: |p| p.force_closure.yaw_level_rate = 0.0,
+        test: "a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips",
     },
     Fix {
         envelope: "warehouse",

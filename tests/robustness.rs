@@ -237,18 +237,17 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// datasheet speed. Now the estimate turns with the tools between samples (28 stopped) and the
 /// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
 /// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction; 68 and 101
-/// since the carry starts with the regrasp's probe; 244 and 290, the only 2 of the first 300
-/// stopped so, since the wrist's speed shield).
+/// since the carry starts with the regrasp's probe; 244 and 290 since the wrist's speed shield;
+/// 173 and 184, 2 of the 13 of the first 400 stopped so, now).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
-    for (index, mass) in [(244, 7.756), (290, 6.458)] {
-        // The set-down and the turn counted as slip save some too: pinned without them.
+    for (index, mass) in [(173, 5.750), (184, 7.635)] {
+        // The set-down saves some too: pinned without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.perception.turn_time_constant = c.perception.filter_time_constant;
             c.schedule.set_down_speed = 0.0;
-            c.force_closure.turn_onset = 4.0;
         });
         assert!(without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7"), "episode {index} with the 0.06 s turn correction: {:?}", without.velocity_stop);
     }
@@ -259,12 +258,11 @@ fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
 /// 5.6 kg) and the arms' catch-up drives a joint past its datasheet speed (A1 at 1.009× and A4
 /// at 1.003× in `thesis` episodes 290 and 345 when the prior came). Since the carry starts with the
 /// regrasp's slow probe lift no `thesis` episode of the first 400 needs it; in `warehouse`,
-/// episodes 62 and 127 (7.5 and 6.4 kg; 142 until the regrasp at 4°) still do, with the governor off (30 and
-/// 50 until the `fastest` timing's acceleration margins; 30 now stops in the carry even so).
+/// episodes 100 and 300 (9.6 and 8.7 kg) still do, with the governor off.
 #[test]
 fn a_heavy_parcel_lifted_from_a_prior_estimate_does_not_lag_its_lift() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass) in [(62, 7.510), (127, 6.360)] {
+    for (index, mass) in [(100, 9.644), (300, 8.664)] {
         // The carry's speed governor saves them too: pinned as they came, without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.estimator.prior_mass_kg = 0.0;
@@ -296,12 +294,13 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
 /// The retreat timed from where the release left the tools. The plan times the retreat from
 /// the place pose; the release lowers the parcel onto the floor, levels it and lets the wrists'
 /// deflection fade, and near the wrist singularity (σ_min 0.09 here) the retreat from there ran
-/// A4 to 1.0005× (191) and 1.0003× (880) its datasheet speed on a plan at 95 %. Now the retreat
+/// A4 to 1.0005× (191; the only one of the first 400 now, at 1.005×) its datasheet speed on a
+/// plan at 95 %. Now the retreat
 /// is timed again at its start and lengthened where it must be (`schedule.retime_retreat`).
 #[test]
 fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool() {
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(191, 6.008), (880, 7.677)] {
+    for (index, mass) in [(191, 6.008)] {
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.retime_retreat = false);
         assert!(
             without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"),
@@ -314,11 +313,11 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
 /// The carry's speed governor. The plan times the `fastest` carry for 70 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (then 44, 206, 248; pinned now on 136 and 111). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 46 and 17). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(136, 6.749), (111, 9.494)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(46, 11.533), (17, 10.581)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
@@ -332,49 +331,22 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
     warehouse_saved(&[(29, 8.728), (30, 7.946)], |c| c.schedule.set_down_speed = 0.0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
-/// Turning counts as slip. With a torsional friction below the belief the spin loop's squeeze
-/// (sized with the believed μ_t) holds less moment than the parcel's weight exerts about the
-/// grasp axis; the parcel turned between the fingertips and dragged the tools (A7). A parcel
-/// turning away from its lift-off orientation now raises the squeeze as sliding does
-/// (`force_closure.turn_onset`, `turn_speed`). Since the regrasp at 4° the two parcels of the
-/// first 400 it saves fail otherwise without it (192 missed, 300 a velocity stop in the release).
-#[test]
-fn a_parcel_turning_between_the_fingertips_is_squeezed_harder() {
-    // 58 too until the wrist's speed shield saved it without the fix, 192 until the carry's
-    // acceleration margin; of episodes 400..1200 it now saves 12 and loses 17.
-    warehouse_saved(&[(192, 6.988), (300, 8.664)], |c| c.force_closure.turn_onset = 4.0, |s| !s.success);
-}
-
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 85
-/// and 10). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 30). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(141, 10.884), (85, 11.832)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
-}
-
-/// The torsional squeeze's sizing. It was sized for the spin loop's whole demand, damping
-/// included: a camera sample that moves the measured turn reads as a spike in the turn rate,
-/// the squeeze jumped by 18–41 % in one step (episode 48 before the floor yaw was applied: 165 ->
-/// 194 N and 230 -> 284 N), the
-/// slip floor kept it, and the jump in push spun a tool. It is now sized for the holding terms
-/// alone (`force_closure.torsion_from_hold`).
-#[test]
-fn a_turn_rate_spike_does_not_latch_the_squeeze() {
-    // Of the first 400 it saves none since the regrasp stopped counting turns as slip, and over
-    // all 2000 it is neutral (447 failures with it, 448 without): pinned on 300, the only one of the first 400 it saves since the regrasp at 4°.
-    warehouse_saved(&[(300, 8.664)], |c| c.force_closure.torsion_from_hold = false, |s| stopped_in_the_carry(s, &["A4", "A7"]));
+    warehouse_saved(&[(141, 10.884), (30, 7.946)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
 /// normal forces' couple (2·a·N·sin ψ) made the fingertips give way across the push and squared
-/// the parcel (episode 178: 10° drawn, 9.9° lost by the place). The grasp axis is now turned by
+/// the parcel (episode 178: 10° drawn, 9.9° lost by the place; pinned now on 100 and 216). The grasp axis is now turned by
 /// the yaw perception sees (`grasp_along_yaw`).
 #[test]
 fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
-    warehouse_saved(&[(178, 1.994), (12, 8.671)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
+    warehouse_saved(&[(100, 9.644), (216, 6.391)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
 }
 
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
@@ -392,11 +364,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 23 and 110). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 23 and 53). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(23, 9.377), (110, 2.489)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(23, 9.377), (53, 9.815)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -406,7 +378,7 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 /// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
 /// changed its carry). An episode now runs to its end and is judged there: episode 96 without
 /// regrasps, 8.0 s against the first 400's median 6.5 s, is placed (97 until the regrasp at 4°). Each regrasp lengthens the
-/// episode too, by what the master allows on top (episode 485: three regrasps, 17.5 s, placed).
+/// episode too, by what the master allows on top (episode 216: three regrasps, 19.3 s, placed).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
@@ -416,8 +388,8 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
     assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 485))).expect("runs").summary;
-    assert!(s.success && s.regrasps == 3 && s.sim_time_s > 17.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 216))).expect("runs").summary;
+    assert!(s.success && s.regrasps == 3 && s.sim_time_s > 19.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
@@ -433,14 +405,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 58, 173 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 134, 153 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(58, 6.544), (173, 8.304), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(134, 11.107), (153, 11.040), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -460,19 +432,7 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 #[test]
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(78, 8.447), (103, 3.524)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
-}
-
-/// The regrasp lets the parcel turn. It sets the parcel down because it turned between the
-/// fingertips, and it kept counting that turn as slip while it lowered it: the squeeze rose
-/// until the unload, and as it let go the contact drove A7 past its datasheet speed (6.1 kg, 37,
-/// the first replay of the wrist's speed shield's class; 6.0 kg, 55; pinned now on 188, 10.1 kg, the
-/// only one of the first 400 since the regrasp at 4°). A turn in the regrasp no longer raises
-/// the squeeze (`force_closure.regrasp_turn_as_slip`).
-#[test]
-fn a_regrasp_does_not_squeeze_harder_for_the_turn_it_sets_down() {
-    let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(188, 10.050)], |p| p.force_closure.regrasp_turn_as_slip = true, a7_in_the_regrasp);
+    warehouse_saved(&[(78, 8.447), (277, 11.660)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
 }
 
 /// The regrasp's window is the lift-off's. It counted the carry's lift of the moment, so a
@@ -497,12 +457,12 @@ fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
 /// the chain while leaving out A3's own share of it, J_3ᵀ W; the hold's PD made up the
 /// difference with A3 deflected by up to 4.6°, and as a regrasp let go of the squeeze A3 swung
 /// back, A5 and A7 turning against it to hold the tool, A7 past its datasheet speed (11.8 kg,
-/// 275; 9.5 kg, 434). The chain's acceleration now leaves the push out and A3 carries its share
+/// 275, and 9.5 kg, 434, when the fix came; pinned now on 33, 2.4 kg, and 325, 10.3 kg). The chain's acceleration now leaves the push out and A3 carries its share
 /// (`hybrid.a3_contact_reaction`).
 #[test]
 fn an_arm_does_not_unwind_as_its_squeeze_lets_go() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(275, 11.830), (434, 9.526)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
+    warehouse_saved(&[(33, 2.412), (325, 10.256)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
 }
 
 /// The centred carry. A long parcel picked off to one side is reached at the pick with the tool
@@ -521,3 +481,15 @@ fn a_long_parcel_picked_off_to_one_side_is_carried_centred_first() {
         saved_by_the_fix(&envelope, index, mass, |_| {}, |_| {});
     }
 }
+
+/// The yaw's levelling. Nothing held a parcel's yaw between the fingertips: their position loops
+/// give way across the push by different amounts as the carry brakes a heavy parcel, and a
+/// regrasp's set-down may turn it (episode 1676, 8.8 kg: −0.3° to −4.5° in the regrasp, −12° at
+/// the carry's end). The line between the fingertips' targets now turns about the vertical
+/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 53 (9.8 kg) and 236
+/// (8.9 kg) ended turned by 6.5° and 6.9° without it.
+#[test]
+fn a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips() {
+    warehouse_saved(&[(53, 9.815), (236, 8.942)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
+}
+

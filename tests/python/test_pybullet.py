@@ -166,10 +166,8 @@ def test_an_off_axis_parcel_is_held_at_the_torsional_capacity(tmp_path):
     """Table 4.4's 5 kg cell with the CoM 75 mm off centre along +y: the spin loop squeezes until
     torsional friction holds the gravity moment. Both contacts hold μ_t (N₁ + N₂), so each
     fingertip needs at least N = m g d / (2 μ_t) = 92.0 N. Measured: the larger fingertip force
-    is 121.2 N (1.32×): the parcel turns before the spin loop holds it, and a parcel turning past
-    `force_closure.turn_onset` (0.01 rad) raises the squeeze as a sliding one does (at an onset
-    of 0.03 rad 146.7 N, 1.60×; 112.4 N, 1.22×, with that off; 234.1 N, 2.55×, with the wrists'
-    target fixed)."""
+    is 112.4 N (1.22×): the parcel turns before the spin loop holds it (234.1 N, 2.55×, with the
+    wrists' target fixed)."""
     xml, cosim = scene(tmp_path, "[scene]\nparcel_mass = 5.0\nparcel_size = [0.3, 0.3, 0.3]\nparcel_com_offset = [0.0, 0.075, 0.0]\n\n[controller.trajectory]\nduration = 2.0\n")
     truth = cosim_pybullet.scene_from_mjcf(xml)
     _, summary = cosim_pybullet.run(xml, cosim, FMU)

@@ -307,9 +307,7 @@ impl Controller {
         let gripping = holding || (phase == Phase::Regrasp && since < 0.5 * timeline.duration(phase));
         let last_spin_moment = s.grip.moment;
         let slip = if gripping { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
-        // The regrasp sets down a parcel because it turned: its turn no longer counts as slip.
-        let turn_is_slip = phase != Phase::Regrasp || p.force_closure.regrasp_turn_as_slip;
-        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, turn_is_slip };
+        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, yaw: p.parcel_yaw };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, h);
@@ -386,7 +384,7 @@ impl Controller {
             let torques = if s.supervisor.phase == Phase::Failed {
                 Ok(hold_torques(p, eval))
             } else {
-                let contact = Contact { push: squeeze.push[arm], measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn, grasp_tilt: s.grip.grasp_tilt };
+                let contact = Contact { push: squeeze.push[arm], measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn, grasp_tilt: s.grip.grasp_tilt, grasp_turn: s.grip.grasp_turn };
                 let at = PhaseTime { phase, since, duration: timeline.duration(phase) };
                 match arm_target(plan, arm, &s.segments[arm], at, &reference, &contact, &eval.pose) {
                     None => {

@@ -60,6 +60,11 @@ pub struct ForceClosureParams {
     /// across it (world y) against the parcel's pitch (1/s): the fingertips level a parcel whose
     /// heavier side hangs; 0 keeps the line level. See [`GripState::grasp_tilt`](super::grip::GripState).
     pub pitch_level_rate: f64,
+    /// Rate at which the line between the fingertips' targets turns about the vertical against
+    /// the parcel's yaw away from its yaw on the floor (1/s): the fingertips turn back a parcel
+    /// that the carry or a regrasp turned about the vertical; 0 keeps the line's heading. See
+    /// [`GripState::grasp_turn`](super::grip::GripState).
+    pub yaw_level_rate: f64,
     /// Upper bound of the internal force that the torsional requirement or slip may demand (N);
     /// the fingertips each push half of it.
     pub max_internal_force: f64,
@@ -68,25 +73,12 @@ pub struct ForceClosureParams {
     pub slip_onset: f64,
     /// Slip speed above which the parcel counts as sliding (m/s).
     pub slip_speed: f64,
-    /// Turn of the parcel about the grasp axis since lift-off beyond which it counts as turning
-    /// between the fingertips (rad); see [`is_turning`]. π or more switches the turn off as a
-    /// cause of slip.
-    pub turn_onset: f64,
-    /// Turn rate away from the lift-off orientation above which the parcel counts as turning
-    /// (rad/s).
-    pub turn_speed: f64,
     /// Time constant with which sliding raises the internal force toward `safety` times itself
     /// (s).
     pub slip_time: f64,
     /// Run the x loop (eq. 3.6) on through the release toward the place, faded with the
     /// squeeze.
     pub release_x_loop: bool,
-    /// Size the torsional squeeze for the spin loop's holding terms (proportional and integral)
-    /// only, not for its damping's transients.
-    pub torsion_from_hold: bool,
-    /// Whether a turn counts as slip in the regrasp too: its parcel is being set down because it
-    /// turned, and the squeeze the turn raised there drove A7 through the contact as it let go.
-    pub regrasp_turn_as_slip: bool,
 }
 
 impl Default for ForceClosureParams {
@@ -101,18 +93,12 @@ impl Default for ForceClosureParams {
             spin_bandwidth: 10.0,
             wrist_level_rate: 5.0,
             pitch_level_rate: 1.0,
+            yaw_level_rate: 1.0,
             max_internal_force: 600.0,
             slip_onset: 0.006,
             slip_speed: 0.03,
-            // Most A7 stops follow the squeeze's rise by 0.1–0.3 s: the sooner it rises, the slower
-            // the turn it catches. Warehouse, 2000 episodes at seed 1: 0.03 rad 1105 failures,
-            // 0.015 1054, 0.01 1035 (thesis unchanged).
-            turn_onset: 0.01,
-            turn_speed: 0.3,
             slip_time: 0.02,
             release_x_loop: true,
-            torsion_from_hold: true,
-            regrasp_turn_as_slip: false,
         }
     }
 }
@@ -160,9 +146,8 @@ pub fn torsional_internal_force(p: &ForceClosureParams, moment: f64) -> f64 {
 
 /// The internal force that slip demands (N). Eq. 3.4 squeezes for an assumed mass (the
 /// estimate only starts once the parcel is off the floor) and the believed μ; a heavier parcel
-/// slides between the fingertips as they lift, and one whose moment about the grasp axis is more
-/// than torsional friction holds at a μ_t below the belief turns between them. While it slides
-/// or turns ([`is_sliding`], [`is_turning`]) a friction is saturated, so `f_i` must grow past
+/// slides between the fingertips as they lift. While it slides ([`is_sliding`]) a friction is
+/// saturated, so `f_i` must grow past
 /// `safety` times itself: `floor` is raised toward that with time constant `slip_time`, up to
 /// `max_internal_force`, and never lowered. The internal force is at least `floor`.
 pub fn slip_internal_force(p: &ForceClosureParams, floor: f64, f_internal: f64, slipping: bool, h: f64) -> f64 {
@@ -177,12 +162,6 @@ pub fn slip_internal_force(p: &ForceClosureParams, floor: f64, f_internal: f64, 
 /// lift-off (m) and still slipping faster than `slip_speed`.
 pub fn is_sliding(p: &ForceClosureParams, slip: f64, slip_rate: f64) -> bool {
     slip > p.slip_onset && slip_rate > p.slip_speed
-}
-
-/// Whether the parcel turns between the fingertips about the grasp axis: turned more than
-/// `turn_onset` since lift-off (rad) and still turning faster than `turn_speed` away from it.
-pub fn is_turning(p: &ForceClosureParams, spin: f64, spin_rate: f64) -> bool {
-    spin.abs() > p.turn_onset && spin * spin_rate > p.turn_speed * spin.abs()
 }
 
 /// Desired external force on the parcel along +x: feedforward plus PD (eqs. 3.5–3.6), with the
@@ -389,16 +368,6 @@ mod tests {
             floor = slip_internal_force(&p, floor, 150.0, true, h);
         }
         assert_eq!(floor, p.max_internal_force);
-    }
-
-    #[test]
-    fn a_parcel_turning_away_from_its_lift_off_orientation_counts_as_slipping() {
-        let p = ForceClosureParams::default();
-        assert!(is_turning(&p, 0.05, 0.5) && is_turning(&p, -0.05, -0.5));
-        assert!(!is_turning(&p, 0.008, 0.5), "within the onset");
-        assert!(!is_turning(&p, 0.05, 0.2), "too slow");
-        assert!(!is_turning(&p, 0.05, -0.5), "turning back toward level");
-        assert!(!is_turning(&ForceClosureParams { turn_onset: std::f64::consts::PI, ..p }, 3.0, 5.0), "off");
     }
 
     fn spin_or_slip_free(p: &ForceClosureParams, h: f64) -> (f64, f64) {

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::force_closure::{ForceClosureParams, is_sliding, is_turning, slip_internal_force, spin_holding_moment, torsional_internal_force};
+use super::force_closure::{ForceClosureParams, is_sliding, slip_internal_force, spin_holding_moment, torsional_internal_force};
 use super::io::Inputs;
 
 /// The grip's state from lift-off to release.
@@ -20,8 +20,7 @@ pub struct GripState {
     pub last_spin: f64,
     /// ∫ turn dt (rad·s).
     pub integral: f64,
-    /// The moment the spin loop asks of the two contacts to hold the parcel (N·m): its
-    /// proportional and integral terms (all three without `torsion_from_hold`), before the bound
+    /// The moment the spin loop asks of the two contacts to hold the parcel (N·m), before the bound
     /// of what they hold at their present normal forces; it sets the torsional squeeze.
     pub moment_demand: f64,
     /// The moment both fingertips were asked to exert, within that bound (N·m, about the grasp
@@ -42,6 +41,12 @@ pub struct GripState {
     /// grasp axis loads the nearer fingertip more: the other arm lifts its side, the heavier side
     /// hangs and its low edge meets the floor before the place. Tilting the line back levels it.
     pub grasp_tilt: f64,
+    /// The turn of the line between the fingertips' targets about the vertical (rad),
+    /// `γ̇ = −k ψ` with ψ the parcel's yaw away from its yaw on the floor and k =
+    /// `yaw_level_rate`. Nothing else holds the yaw: the fingertips' position loops give way
+    /// across the push by different amounts as the carry brakes a heavy parcel, and a regrasp's
+    /// set-down may turn it; the criterion wants it placed as it lay.
+    pub grasp_turn: f64,
     /// How far above its place the carry ends (m): a parcel that turned between the fingertips
     /// reaches below its level half-height, a heavy one hangs below its reference, and its low
     /// corner would meet the floor while the carry still moves it down and sideways; see
@@ -67,9 +72,8 @@ pub struct HeldParcel<'a> {
     pub size: &'a [f64; 3],
     /// The grasp axis (world, horizontal unit vector from arm 1 toward arm 2).
     pub axis: Vector3<f64>,
-    /// Whether a turn between the fingertips counts as slip (not in a regrasp, unless
-    /// `regrasp_turn_as_slip`: that parcel is set down because it turned).
-    pub turn_is_slip: bool,
+    /// The parcel's yaw on the floor, as perceived at the start (rad, about world z).
+    pub yaw: f64,
 }
 
 impl GripState {
@@ -101,21 +105,28 @@ impl GripState {
         let moment = demand.clamp(-capacity, capacity);
         // Anti-windup: integrate only while the contacts can carry the demand.
         let integral = if demand.abs() <= capacity { integral } else { self.integral };
-        // The squeeze is sized for what holds the parcel: the damping term's transients (a camera
-        // sample's jump in the turn rate) would be latched by the slip floor below.
-        let holding = if fc.torsion_from_hold { spin_holding_moment(fc, held.mass, held.size, spin, 0.0, integral) } else { demand };
-        // A parcel sliding or turning between the fingertips needs more squeeze than it has.
+        // A parcel sliding between the fingertips needs more squeeze than it has.
         let slip_rate = (slip - self.last_slip) / h;
-        // Turning as slip holds the parcel's orientation too: part of the spin loop.
-        let slipping = is_sliding(fc, slip, slip_rate) || (held.turn_is_slip && fc.spin_bandwidth > 0.0 && is_turning(fc, spin, rate));
-        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, holding)), slipping, h);
+        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, demand)), is_sliding(fc, slip, slip_rate), h);
+        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, ..*self };
+        self.level(held, inputs, h);
+        moment
+    }
+
+    /// One step of the three levellers with the parcel measured at `inputs`: the wrists' turn
+    /// about the grasp axis against its spin, and the grasp line's tilt and turn against its pitch
+    /// and its yaw.
+    fn level(&mut self, held: &HeldParcel, inputs: &Inputs, h: f64) {
+        let fc = held.params;
+        let spin = spin_about(&self.reference, &inputs.parcel_quat, &held.axis);
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
-        let wrist_turn = self.wrist_turn - level_rate * spin * h;
+        self.wrist_turn -= level_rate * spin * h;
         let pitch = spin_about(&self.reference, &inputs.parcel_quat, &across(&held.axis));
-        let grasp_tilt = self.grasp_tilt - fc.pitch_level_rate * pitch * h;
-        *self = Self { last_spin: spin, integral, moment_demand: holding, moment, last_slip: slip, slip_force, wrist_turn, grasp_tilt, ..*self };
-        moment
+        self.grasp_tilt -= fc.pitch_level_rate * pitch * h;
+        let on_floor = [(0.5 * held.yaw).cos(), 0.0, 0.0, (0.5 * held.yaw).sin()];
+        let yaw = spin_about(&on_floor, &inputs.parcel_quat, &Vector3::z());
+        self.grasp_turn -= fc.yaw_level_rate * yaw * h;
     }
 }
 
@@ -240,7 +251,7 @@ mod tests {
     fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), yaw: 0.0 };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -254,28 +265,25 @@ mod tests {
         assert_eq!(grip.wrist_turn, 0.0, "the wrists do not answer a pitch");
     }
 
-    /// A camera sample that moves the measured turn by 2 mrad in one step reads as 0.48 rad/s:
-    /// the spin loop damps it, but the squeeze is sized for the holding terms alone (it would be
-    /// sized for the spike, and the slip floor would keep it, with `torsion_from_hold` off).
+    /// The yaw is measured from the parcel's yaw on the floor, not from lift-off (a regrasp's
+    /// set-down may have turned it), and the grasp line turns against it.
     #[test]
-    fn a_jump_in_the_turn_rate_does_not_size_the_squeeze() {
+    fn a_parcel_turned_about_the_vertical_turns_the_grasp_line_back() {
+        let fc = ForceClosureParams { yaw_level_rate: 1.0, ..ForceClosureParams::default() };
         let size = [0.3; 3];
+        let on_floor = 0.1f64;
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), yaw: on_floor };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
-        let level = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
+        let yawed = 0.16f64;
+        let inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [(0.5 * yawed).cos(), 0.0, 0.0, (0.5 * yawed).sin()], normal_force: [100.0; 2], ..Inputs::default() };
+        let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
         let h = 1.0 / 240.0;
-        let demand_after_jump = |fc: &ForceClosureParams| {
-            let held = HeldParcel { params: fc, mass: 8.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
-            let mut grip = GripState::at_lift_off(&level, &tips, &Vector3::x());
-            let moment = grip.update(&held, &Inputs { parcel_quat: about_x(0.002), ..level }, 0.0, 150.0, h);
-            (moment, grip.moment_demand)
-        };
-        let fc = ForceClosureParams::default();
-        let (moment, sizing) = demand_after_jump(&fc);
-        let holding = spin_holding_moment(&fc, 8.0, &size, 0.002, 0.0, 0.002 * h);
-        assert!((sizing - holding).abs() < 1e-12, "{sizing} vs {holding}");
-        assert!(moment < 3.0 * sizing, "the applied moment damps the jump: {moment} vs {sizing}");
-        let (_, whole) = demand_after_jump(&ForceClosureParams { torsion_from_hold: false, ..fc });
-        assert!((whole - moment).abs() < 1e-12 && whole.abs() > 3.0 * sizing.abs(), "{whole} vs {moment}, {sizing}");
+        grip.update(&held, &inputs, 0.0, 150.0, h);
+        assert!((grip.grasp_turn + (yawed - on_floor) * h).abs() < 1e-15, "{}", grip.grasp_turn);
+        assert_eq!((grip.grasp_tilt, grip.wrist_turn), (0.0, 0.0), "a yaw is neither pitch nor spin");
+        let off = ForceClosureParams { yaw_level_rate: 0.0, ..fc };
+        grip.update(&HeldParcel { params: &off, ..held }, &inputs, 0.0, 150.0, h);
+        assert!((grip.grasp_turn + (yawed - on_floor) * h).abs() < 1e-15, "off: the line keeps its turn");
     }
 
     /// A parcel turned by 0.1 rad and sliding down 1 cm between two fingertips pushing 100 N
@@ -285,7 +293,7 @@ mod tests {
     fn a_turned_sliding_parcel_gets_a_capped_restoring_moment_and_more_squeeze() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), turn_is_slip: true };
+        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), yaw: 0.0 };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -298,8 +306,9 @@ mod tests {
         let moment = grip.update(&held, &inputs, slip, 150.0, h);
         assert_eq!(moment, -fc.mu_torsion * 200.0);
         assert_eq!(grip.integral, 0.0, "no wind-up while capped");
-        let holding = spin_holding_moment(&fc, 8.0, &size, spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), 0.0, 0.0);
-        assert!(holding < 0.0 && grip.moment_demand == holding, "the squeeze is sized for the holding terms: {} vs {holding}", grip.moment_demand);
+        let turn = spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1));
+        let demand = spin_holding_moment(&fc, 8.0, &size, turn, turn / h, turn * h);
+        assert!(demand < moment && grip.moment_demand == demand, "the squeeze is sized for the whole demand: {} vs {demand}", grip.moment_demand);
         assert!(grip.slip_force > 150.0, "sliding at 2.4 m/s raises the squeeze: {}", grip.slip_force);
         assert_eq!((grip.last_spin, grip.last_slip), (spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), slip));
         // The wrists' target turns against the turn, at `wrist_level_rate`: ψ = −k θ h.

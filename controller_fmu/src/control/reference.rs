@@ -123,6 +123,9 @@ pub struct Contact {
     /// The tilt of the line between the fingertips about world y that levels the parcel's
     /// pitch (rad), [`GripState::grasp_tilt`](super::grip::GripState).
     pub grasp_tilt: f64,
+    /// The turn of that line about the vertical that turns back the parcel's yaw (rad),
+    /// [`GripState::grasp_turn`](super::grip::GripState).
+    pub grasp_turn: f64,
 }
 
 /// A phase, the time since it began and its duration (s).
@@ -153,8 +156,9 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
             // The nominal fingertip centre: the parcel reference, offset to its face.
             let half = 0.5 * p.parcel_size[0] + p.fingertip_radius;
             // The fingertip turned with the grasp line by the levelling tilt about the horizontal
-            // across it (small angle).
-            let tilt = super::grip::across(&axis).cross(&(-push * half)) * contact.grasp_tilt;
+            // across it and the turn about the vertical (small angles).
+            let lever = -push * half;
+            let tilt = super::grip::across(&axis).cross(&lever) * contact.grasp_tilt + Vector3::z().cross(&lever) * contact.grasp_turn;
             let (mut position, mut velocity, mut acceleration) = match phase {
                 // The regrasp brakes the carry, lowers the parcel onto the floor and lets go there.
                 Phase::Carry | Phase::Regrasp => (
@@ -296,7 +300,7 @@ mod tests {
         segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2], &[0.0; 3]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
-        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0 };
+        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0, grasp_turn: 0.0 };
         let at = |phase| PhaseTime { phase, since: 1.0, duration: 2.0 };
         let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &contact, &pose).unwrap();
         let p = se3::translation(&t.pose);
@@ -311,6 +315,11 @@ mod tests {
         let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &tilted, &pose).unwrap();
         let half = 0.5 * plan.params.parcel_size[0] + plan.params.fingertip_radius;
         assert!((se3::translation(&t.pose).z - (0.3 - 0.02 * half)).abs() < 1e-12, "{}", se3::translation(&t.pose).z);
+        // Turned by γ about the vertical, arm 1's fingertip (at −x) moves by −γ times that
+        // distance in y.
+        let turned = Contact { grasp_turn: 0.03, ..contact };
+        let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &turned, &pose).unwrap();
+        assert!((se3::translation(&t.pose).y + 0.03 * half).abs() < 1e-12, "{}", se3::translation(&t.pose).y);
     }
 
     /// The release starts where the carry's target ended, lowers the parcel by the gap the
