@@ -29,16 +29,17 @@ fn five_kilograms_adaptive_meets_the_targets() {
     // resting, inside every datasheet velocity; and within the thesis's 50 mm.
     assert!(s.verdicts.cell.success && s.verdicts.thesis.success, "{:?}", s.verdicts);
     assert!(s.placement.tilt_deg < 1.0 && s.placement.yaw_error_deg.abs() < 1.0, "{:?}", s.placement);
-    // Measured 4.079e-6 m², 1.44 mm and 5.0004 kg with the carry started by the regrasp's probe
-    // lift (4.105e-6 m², 0.9 mm, 4.994 kg before). 4.105e-6 m² since the estimate starts from a
+    // Measured 3.841e-6 m², 1.33 mm and 5.0008 kg with A3's hold carrying its share of the push
+    // and the yaw levelled (4.079e-6 m², 1.44 mm, 5.0004 kg before); 4.079e-6 m² with the carry
+    // started by the regrasp's probe lift (4.105e-6 m², 0.9 mm, 4.994 kg before). 4.105e-6 m² since the estimate starts from a
     // 4 kg prior; 4.565e-6 m², 0.9 mm and
     // 4.994 kg from 0 kg, since the wrists level the parcel (issue 15;
     // 4.203e-6 m², 1.22 mm, 4.9953 kg before, with the 2 s carry inside the velocity limits;
     // 7.866e-5 m², 0.284 mm, 4.9289 kg at the configured pitch outside them), pinned tighter
     // than any real change of the controller or the plant would stay.
-    assert!((s.position_mse_m2 - 4.079e-6).abs() < 0.05 * 4.079e-6, "carry MSE {}", s.position_mse_m2);
-    assert!((s.final_position_error_m - 1.44e-3).abs() < 0.5e-3, "final error {}", s.final_position_error_m);
-    assert!((s.mass_estimate_kg - 5.0004).abs() < 0.005 * 5.0004, "m̂ = {}", s.mass_estimate_kg);
+    assert!((s.position_mse_m2 - 3.841e-6).abs() < 0.05 * 3.841e-6, "carry MSE {}", s.position_mse_m2);
+    assert!((s.final_position_error_m - 1.33e-3).abs() < 0.5e-3, "final error {}", s.final_position_error_m);
+    assert!((s.mass_estimate_kg - 5.0008).abs() < 0.005 * 5.0008, "m̂ = {}", s.mass_estimate_kg);
     assert!(s.max_slip_m < 0.01, "slip {}", s.max_slip_m);
     assert!(s.max_force_tracking_error_rel < 0.10, "force tracking {}", s.max_force_tracking_error_rel);
     // Both fingertips squeezed through the whole carry.
@@ -53,11 +54,12 @@ fn adaptive_tracks_better_than_non_adaptive() {
     let adaptive = run(&scenario(5.0, 0.2, true)).summary;
     let fixed = run(&scenario(5.0, 0.2, false)).summary;
     assert!(fixed.verdicts.thesis.success, "{:?}", fixed.verdicts);
-    // Measured 1.8660e-5 m² with the carry started by the regrasp's probe lift (2.1455e-5 before;
+    // Measured 1.7722e-5 m² with A3's hold carrying its share of the push and the yaw levelled;
+    // 1.8660e-5 m² with the carry started by the regrasp's probe lift (2.1455e-5 before;
     // 2.1455e-5 with the carry's end raised by the parcel's sag, 2.0026e-5 before that;
     // 1.7512e-5 before the wrists levelled the parcel; 3.1649e-4 before issue 13's timing),
     // pinned within 5 %.
-    assert!((fixed.position_mse_m2 - 1.8660e-5).abs() < 0.05 * 1.8660e-5, "non-adaptive carry MSE {}", fixed.position_mse_m2);
+    assert!((fixed.position_mse_m2 - 1.7722e-5).abs() < 0.05 * 1.7722e-5, "non-adaptive carry MSE {}", fixed.position_mse_m2);
     assert!(
         fixed.position_mse_m2 > adaptive.position_mse_m2,
         "non-adaptive {} vs adaptive {}",
