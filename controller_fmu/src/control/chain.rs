@@ -6,7 +6,7 @@
 use nalgebra::{SMatrix, SVector, Vector6};
 
 use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_singular_value};
-use super::hybrid::{HybridError, HybridState, HybridTarget, constraint_body, hybrid_torques};
+use super::hybrid::{HybridError, HybridState, HybridTarget, HybridTorques, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::Params;
 use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS};
@@ -110,7 +110,7 @@ pub fn task_space_torques(
             // the A3 coupling, and the 240 Hz loop then rings), and its share J_3ᵀ W of the
             // fingertip's push W on the parcel, which the parcel holds and no joint accelerates
             // by; plus a PD on its residual angle.
-            let push = contact_push(gains, &dynamics, target);
+            let push = contact_push(gains, &r, target);
             let qdd = scatter(&factor.solve(&(r.total - dynamics.bias - dynamics.jacobian_body.tr_mul(&push))), &LOCKED_A3_DOFS);
             ff[A3] = eval.bias[A3] + (eval.mass_matrix.row(A3) * qdd)[0] + eval.jacobian_body.column(A3).dot(&push);
             fb[A3] = a3_hold_inertia(&eval.mass_matrix, &factor, gains.a3_hold_ratio) * (-j.kp * eval.q[A3] - j.kd * eval.qd[A3]);
@@ -127,11 +127,12 @@ pub fn task_space_torques(
     }
 }
 
-/// The fingertip's push on the parcel as a body wrench, W = A_b f with f the measured normal
-/// force (0 off the face, and with `hybrid.a3_contact_reaction` off).
-fn contact_push<const N: usize>(gains: &super::hybrid::HybridGains, arm: &super::hybrid::ArmDynamics<N>, target: &HybridTarget) -> Vector6<f64> {
-    match target.push_direction {
-        Some(d) if gains.a3_contact_reaction => constraint_body(&crate::model::se3::rotation(&arm.pose), &d) * target.measured_force,
+/// The fingertip's push on the parcel as a body wrench, W = A_b f with A_b the hybrid law's
+/// constraint row `r.constraint` and f the measured normal force (0 off the face, and with
+/// `hybrid.a3_contact_reaction` off).
+fn contact_push<const N: usize>(gains: &super::hybrid::HybridGains, r: &HybridTorques<N>, target: &HybridTarget) -> Vector6<f64> {
+    match r.constraint {
+        Some(a) if gains.a3_contact_reaction => a * target.measured_force,
         _ => Vector6::zeros(),
     }
 }

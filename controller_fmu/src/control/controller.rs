@@ -307,7 +307,7 @@ impl Controller {
         let gripping = holding || (phase == Phase::Regrasp && since < 0.5 * timeline.duration(phase));
         let last_spin_moment = s.grip.moment;
         let slip = if gripping { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
-        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, yaw: p.parcel_yaw };
+        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, floor: plan.floor_orientation };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             s.grip.raise_for_set_down(&inputs.parcel_quat, &p.parcel_size, sag, h);

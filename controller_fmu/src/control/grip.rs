@@ -72,8 +72,9 @@ pub struct HeldParcel<'a> {
     pub size: &'a [f64; 3],
     /// The grasp axis (world, horizontal unit vector from arm 1 toward arm 2).
     pub axis: Vector3<f64>,
-    /// The parcel's yaw on the floor, as perceived at the start (rad, about world z).
-    pub yaw: f64,
+    /// The parcel's orientation on the floor, its perceived yaw at the start (unit quaternion
+    /// `[w, x, y, z]` about world z), [`Plan::floor_orientation`](super::plan::Plan).
+    pub floor: [f64; 4],
 }
 
 impl GripState {
@@ -109,23 +110,21 @@ impl GripState {
         let slip_rate = (slip - self.last_slip) / h;
         let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, demand)), is_sliding(fc, slip, slip_rate), h);
         *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, ..*self };
-        self.level(held, inputs, h);
+        self.level(held, inputs, spin, h);
         moment
     }
 
     /// One step of the three levellers with the parcel measured at `inputs`: the wrists' turn
-    /// about the grasp axis against its spin, and the grasp line's tilt and turn against its pitch
-    /// and its yaw.
-    fn level(&mut self, held: &HeldParcel, inputs: &Inputs, h: f64) {
+    /// about the grasp axis against its `spin`, and the grasp line's tilt and turn against its
+    /// pitch and its yaw.
+    fn level(&mut self, held: &HeldParcel, inputs: &Inputs, spin: f64, h: f64) {
         let fc = held.params;
-        let spin = spin_about(&self.reference, &inputs.parcel_quat, &held.axis);
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
         self.wrist_turn -= level_rate * spin * h;
         let pitch = spin_about(&self.reference, &inputs.parcel_quat, &across(&held.axis));
         self.grasp_tilt -= fc.pitch_level_rate * pitch * h;
-        let on_floor = [(0.5 * held.yaw).cos(), 0.0, 0.0, (0.5 * held.yaw).sin()];
-        let yaw = spin_about(&on_floor, &inputs.parcel_quat, &Vector3::z());
+        let yaw = spin_about(&held.floor, &inputs.parcel_quat, &Vector3::z());
         self.grasp_turn -= fc.yaw_level_rate * yaw * h;
     }
 }
@@ -251,7 +250,7 @@ mod tests {
     fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), yaw: 0.0 };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0] };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -272,7 +271,7 @@ mod tests {
         let fc = ForceClosureParams { yaw_level_rate: 1.0, ..ForceClosureParams::default() };
         let size = [0.3; 3];
         let on_floor = 0.1f64;
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), yaw: on_floor };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [(0.5 * on_floor).cos(), 0.0, 0.0, (0.5 * on_floor).sin()] };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let yawed = 0.16f64;
         let inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [(0.5 * yawed).cos(), 0.0, 0.0, (0.5 * yawed).sin()], normal_force: [100.0; 2], ..Inputs::default() };
@@ -293,7 +292,7 @@ mod tests {
     fn a_turned_sliding_parcel_gets_a_capped_restoring_moment_and_more_squeeze() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), yaw: 0.0 };
+        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0] };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());

@@ -175,6 +175,8 @@ pub struct HybridTorques<const N: usize> {
     pub feedback: SVector<f64, N>,
     /// X_e, the twist from the current to the desired fingertip frame (body frame).
     pub pose_error: Vector6<f64>,
+    /// The constraint row A_b of the push (eq. 3.27), `None` off the face.
+    pub constraint: Option<Vector6<f64>>,
 }
 
 /// Failure of the hybrid controller's linear algebra.
@@ -298,5 +300,5 @@ pub fn hybrid_torques<const N: usize>(
         let m_inv_jt = chol.solve_lower_transpose(&y);
         total += tau0 - jb.tr_mul(&lambda.solve(&m_inv_jt.tr_mul(tau0)));
     }
-    Ok(HybridTorques { total, feedforward, feedback, pose_error })
+    Ok(HybridTorques { total, feedforward, feedback, pose_error, constraint: a })
 }

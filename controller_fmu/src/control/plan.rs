@@ -108,6 +108,9 @@ pub struct Plan {
     /// Each arm's push direction (world), along the normal of the parcel's x faces: +x for
     /// arm 1 and −x for arm 2, turned by the parcel's yaw.
     pub push: [Vector3<f64>; 2],
+    /// The parcel's orientation on the floor as perceived, `parcel_yaw` about world z (unit
+    /// quaternion `[w, x, y, z]`): the yaw the grip's leveller turns it back to.
+    pub floor_orientation: [f64; 4],
     /// Each arm's pre-grasp configuration, from inverse kinematics.
     pub pregrasp_q: [SVector<f64, 7>; 2],
     /// Each arm's tool pitch and yaw, chosen for reach.
@@ -158,6 +161,7 @@ impl Plan {
                 let yaw = if params.grasp_along_yaw { params.parcel_yaw } else { 0.0 };
                 [1.0, -1.0].map(|s| Vector3::new(s * yaw.cos(), s * yaw.sin(), 0.0))
             },
+            floor_orientation: [(0.5 * params.parcel_yaw).cos(), 0.0, 0.0, (0.5 * params.parcel_yaw).sin()],
             pregrasp_q: [SVector::zeros(); 2],
             tool_aim: [ToolAim { pitch: params.tool_pitch, yaw: 0.0 }; 2],
             durations: Timeline::requested_durations(&params.schedule, params.trajectory.duration),

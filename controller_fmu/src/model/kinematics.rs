@@ -216,20 +216,27 @@ mod tests {
     #[test]
     fn fk_matches_body_and_space_product_of_exponentials() {
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa");
-        let mut rng = ChaCha8Rng::seed_from_u64(10);
-        for _ in 0..200 {
-            let theta = reference::random_theta(&arm, &mut rng);
-            let kin = arm.kinematics(&theta);
-            assert!((kin.pose() - reference::fkin_space(arm.chain(), &theta)).amax() < 1e-13);
-            assert!((kin.pose() - reference::fkin_body(arm.chain(), &theta)).amax() < 1e-13);
-            let jb = reference::jacobian_body(arm.chain(), &theta);
-            assert!((kin.jacobian_body() - jb).amax() < 1e-13);
+        matches_reference(&arm, 10, 200, 1e-13, |theta| {
+            let kin = arm.kinematics(theta);
+            assert!((kin.pose() - reference::fkin_body(arm.chain(), theta)).amax() < 1e-13);
             // J_s = Ad_{T_sb} J_b.
             assert!((kin.jacobian_space() - adjoint(kin.pose()) * kin.jacobian_body()).amax() < 1e-13);
-            for i in 0..7 {
-                let expected = reference::link_frame(arm.chain(), &theta, i);
-                assert!((kin.link_pose(i) - expected).amax() < 1e-13);
+        });
+    }
+
+    /// `count` random configurations of `arm` (from `seed`): the pose, J_b and every link frame
+    /// within `tolerance` of the reference PoE, then `more` on each configuration.
+    fn matches_reference<const N: usize>(arm: &Arm<N>, seed: u64, count: usize, tolerance: f64, more: impl Fn(&SVector<f64, N>)) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..count {
+            let theta = reference::random_theta(arm, &mut rng);
+            let kin = arm.kinematics(&theta);
+            assert!((kin.pose() - reference::fkin_space(arm.chain(), &theta)).amax() < tolerance);
+            assert!((kin.jacobian_body() - reference::jacobian_body(arm.chain(), &theta)).amax() < tolerance);
+            for i in 0..N {
+                assert!((kin.link_pose(i) - reference::link_frame(arm.chain(), &theta, i)).amax() < tolerance);
             }
+            more(&theta);
         }
     }
 
@@ -253,16 +260,7 @@ mod tests {
             joint("j4", "c", "d", "revolute", r#"xyz="0 0 0.3" rpy="0 0 0.7""#, "1 0 0"),
         );
         let arm = Arm::<3>::from_urdf_str(&urdf, "d", ChainMode::Full7).expect("three joints");
-        let mut rng = ChaCha8Rng::seed_from_u64(14);
-        for _ in 0..100 {
-            let theta = reference::random_theta(&arm, &mut rng);
-            let kin = arm.kinematics(&theta);
-            assert!((kin.pose() - reference::fkin_space(arm.chain(), &theta)).amax() < 1e-14);
-            assert!((kin.jacobian_body() - reference::jacobian_body(arm.chain(), &theta)).amax() < 1e-14);
-            for i in 0..3 {
-                assert!((kin.link_pose(i) - reference::link_frame(arm.chain(), &theta, i)).amax() < 1e-14);
-            }
-        }
+        matches_reference(&arm, 14, 100, 1e-14, |_| {});
     }
 
     #[test]
