@@ -254,6 +254,7 @@ pub fn report(args: CampaignReportArgs) -> Result<()> {
         write_figures(&fig_dir, &format!("{name}-"), &rows)?;
         md += &section(&rows, &s, &c.envelope, args.seed, "##", [format!("{fig_rel}/{name}-outcomes.png").as_str(), format!("{fig_rel}/{name}-margins.png").as_str()]);
         if !source.ends_with(".toml") {
+            md += &crate::campaign_report::missed_target_section(&rows, &c.envelope, args.seed, &runner, controller);
             baselines.push((c.envelope.name.clone(), rows));
         }
     }
