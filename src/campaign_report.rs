@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 21] = [
+pub const FIXES: [Fix; 22] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -564,7 +564,9 @@ pub const FIXES: [Fix; 21] = [
         mode: "velocity_limit",
         cause: "The plan timed the retreat from the place pose; the release lowers the parcel onto the floor, levels it and lets the wrists' deflection \
                 fade, and near the wrist singularity the retreat from where it left the tool ran A4 past its datasheet speed on a plan at 95 %",
-        fix: "The retreat is timed again where it starts and lengthened where it must be (`schedule.retime_retreat`)",
+        fix: "The retreat is timed again where it starts and lengthened where it must be (`schedule.retime_retreat`). Since the model \
+              carries the payload's inertia along the vertical no episode of the 2 000 passes the datasheet without it (the same 3 \
+              failures either way), but 191 and 1167 reach 0.982 and 0.981 of it, 0.949 with it",
         ablation: "schedule.retime_retreat = false",
         ablate: |p| p.schedule.retime_retreat = false,
         test: "a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool",
@@ -625,10 +627,12 @@ pub const FIXES: [Fix; 21] = [
         envelope: "warehouse",
         slug: "grasp-along-yaw",
         class: "Parcels turned on the floor",
-        mode: "turned",
+        mode: "velocity_limit",
         cause: "The fingertips pushed along world x on faces turned by the parcel's yaw: the two normal forces, parallel but not on one line, make a \
                 couple of about 2·a·N·sin ψ, the fingertips' hold across the push gave way under it (23 mm apart in y at the carry's end for a \
-                10° parcel), the squeeze squared the parcel, and the criterion judges its yaw from the pick's",
+                10° parcel), the squeeze squared the parcel, and the criterion judges its yaw from the pick's. Since the model carries the \
+                payload's inertia along the vertical the couple drives the arms instead: without the fix 24 of the first 400 episodes that \
+                succeed with it stopped at a joint's datasheet speed, 17 of them in the squeeze (A4–A7), and 3 missed the place",
         fix: "The grasp axis is turned by the yaw perception sees (`parcel_yaw`): the fingertips push along the turned faces' normal, and the x \
               loop, the spin and pitch loops, the slip and the set-down work about that axis (`grasp_along_yaw`)",
         ablation: "grasp_along_yaw = false",
@@ -781,6 +785,27 @@ pub const FIXES: [Fix; 21] = [
         ablate: |p| p.fallback_x_settle = 0.0,
         test: "a_long_parcel_picked_off_to_one_side_is_carried_centred_first",
     },
+    Fix {
+        envelope: "warehouse",
+        slug: "vertical-payload-inertia",
+        class: "Heavy parcels pitching as the fingertips sag",
+        mode: "missed_target",
+        cause: "The model carried the parcel's weight but not its inertia (eq. 3.40 off: the whole point mass made the normal forces \
+                ring at 240 Hz in round 1), and the task-space gains scale with the model's inertia: a heavy parcel's pull turned the tool \
+                about the wrist, a direction the model sees as light (A5–A7 and the tool alone), so a fingertip sagged under loads the \
+                feedforward did not carry (replay 1342, 11.5 kg: arm 2's fingertip 24 mm below its target and the tool turned 0.11 rad as \
+                the carry braked its descent, the grasp line tilted 7.7° and the parcel pitched 10°; it met the floor pitched 6° and \
+                settled 22 mm along the push)",
+        fix: "The estimated payload enters M̂ along the vertical alone (`estimator.vertical_payload_inertia`, J_zᵀ J_z m̂/2 per arm, \
+              J_z the fingertip's vertical speed row): vertically friction carries the parcel and it moves with the fingertips, along \
+              the push the squeeze is force-controlled, across it the parcel swings about the grasp axis on torsional friction. \
+              Replay 1342's pitch stays within 1°. All 2 000 `warehouse` parcels: 151 failures without, 111 with (`missed_target` \
+              65 to 44, velocity stops 71 to 50); the whole point mass (eq. 3.40) gave 142 (A7 stops in the carry 12 to 27), across \
+              and vertical 186 (A7 stops in the regrasp 24 to 72); `thesis` 3 failures either way",
+        ablation: "estimator.vertical_payload_inertia = false",
+        ablate: |p| p.estimator.vertical_payload_inertia = false,
+        test: "a_heavy_parcel_is_carried_level_by_fingertips_that_carry_its_inertia",
+    },
 ];
 
 /// The failure-class section: for each of [`FIXES`], its envelope's first episodes with the
@@ -915,6 +940,7 @@ pub fn missed_target_section(rows: &[Row], envelope: &Envelope, seed: u64, runne
     let mut lines = String::new();
     let (mut off_in_release, mut explained, mut touched) = (0, 0, 0);
     let (mut moves, mut residuals) = (Vec::new(), Vec::new());
+    let mut worst: Option<(u64, f64, [f64; 2])> = None;
     for row in &missed {
         let sc = envelope.scenario(&row.draw);
         let (_, episode, _) = runner.run(envelope, &row.draw);
@@ -924,6 +950,11 @@ pub fn missed_target_section(rows: &[Row], envelope: &Envelope, seed: u64, runne
         touched += usize::from(residual.is_some());
         moves.push(mm(shift.moved));
         residuals.extend(residual.map(mm));
+        if let Some(r) = residual
+            && worst.is_none_or(|w| mm(r) > w.1)
+        {
+            worst = Some((row.index, mm(r), shift.moved));
+        }
         explained += usize::from(residual.is_some_and(|r| mm(r) <= 3.0));
         let f = |v: [f64; 2]| format!("({:+.1}, {:+.1})", 1e3 * v[0], 1e3 * v[1]);
         let _ = writeln!(
@@ -945,10 +976,12 @@ pub fn missed_target_section(rows: &[Row], envelope: &Envelope, seed: u64, runne
          axis (torsional friction below the moment of its centre of mass) or pitched by the carry lands on its low edge, and as the squeeze lets go it tips flat, its \
          centre moving by about half its height times the sine of the turn: the settling predicts the move to a median residual of {residual_mm:.1} mm, within 3 mm for \
          {explained} of the {touched} that touched down. Where the residual is larger the parcel also moved \
-         otherwise as the squeeze let go (episode 110: 9.8 mm along the push), which a rigid box settling on a corner leaves out.\n\n\
+         otherwise as the squeeze let go, which a rigid box settling on a corner leaves out{worst}. {toppled} of the {n} ended on another face (tilted past 45°).\n\n\
          | episode | error at the release (mm, x, y) | move over the release (mm) | settling predicts (mm) | residual (mm) | replay |\n|---|---|---|---|---|---|\n{lines}\n",
         n = missed.len(),
         name = envelope.name,
+        worst = worst.map_or(String::new(), |(i, r, m)| format!(" (the largest residual, episode {i}: {r:.1} mm; it moved {:+.1} mm along x and {:+.1} mm along y)", 1e3 * m[0], 1e3 * m[1])),
+        toppled = missed.iter().filter(|r| r.outcome.tilt_deg > 45.0).count(),
         move_mm = median(&mut moves),
         residual_mm = median(&mut residuals)
     )

@@ -29,17 +29,18 @@ fn five_kilograms_adaptive_meets_the_targets() {
     // resting, inside every datasheet velocity; and within the thesis's 50 mm.
     assert!(s.verdicts.cell.success && s.verdicts.thesis.success, "{:?}", s.verdicts);
     assert!(s.placement.tilt_deg < 1.0 && s.placement.yaw_error_deg.abs() < 1.0, "{:?}", s.placement);
-    // Measured 3.841e-6 m², 1.33 mm and 5.0008 kg with A3's hold carrying its share of the push
-    // and the yaw levelled (4.079e-6 m², 1.44 mm, 5.0004 kg before); 4.079e-6 m² with the carry
+    // Measured 3.230e-6 m², 0.45 mm and 5.0007 kg with the payload's inertia along the vertical
+    // in the model (3.841e-6 m², 1.33 mm, 5.0008 kg before, with A3's hold carrying its share of
+    // the push and the yaw levelled; 4.079e-6 m², 1.44 mm, 5.0004 kg before those); 4.079e-6 m² with the carry
     // started by the regrasp's probe lift (4.105e-6 m², 0.9 mm, 4.994 kg before). 4.105e-6 m² since the estimate starts from a
     // 4 kg prior; 4.565e-6 m², 0.9 mm and
     // 4.994 kg from 0 kg, since the wrists level the parcel (issue 15;
     // 4.203e-6 m², 1.22 mm, 4.9953 kg before, with the 2 s carry inside the velocity limits;
     // 7.866e-5 m², 0.284 mm, 4.9289 kg at the configured pitch outside them), pinned tighter
     // than any real change of the controller or the plant would stay.
-    assert!((s.position_mse_m2 - 3.841e-6).abs() < 0.05 * 3.841e-6, "carry MSE {}", s.position_mse_m2);
-    assert!((s.final_position_error_m - 1.33e-3).abs() < 0.5e-3, "final error {}", s.final_position_error_m);
-    assert!((s.mass_estimate_kg - 5.0008).abs() < 0.005 * 5.0008, "m̂ = {}", s.mass_estimate_kg);
+    assert!((s.position_mse_m2 - 3.230e-6).abs() < 0.05 * 3.230e-6, "carry MSE {}", s.position_mse_m2);
+    assert!((s.final_position_error_m - 0.45e-3).abs() < 0.5e-3, "final error {}", s.final_position_error_m);
+    assert!((s.mass_estimate_kg - 5.0007).abs() < 0.005 * 5.0007, "m̂ = {}", s.mass_estimate_kg);
     assert!(s.max_slip_m < 0.01, "slip {}", s.max_slip_m);
     assert!(s.max_force_tracking_error_rel < 0.10, "force tracking {}", s.max_force_tracking_error_rel);
     // Both fingertips squeezed through the whole carry.

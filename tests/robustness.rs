@@ -294,19 +294,23 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
 /// The retreat timed from where the release left the tools. The plan times the retreat from
 /// the place pose; the release lowers the parcel onto the floor, levels it and lets the wrists'
 /// deflection fade, and near the wrist singularity (σ_min 0.09 here) the retreat from there ran
-/// A4 to 1.0005× (191; the only one of the first 400 now, at 1.005×) its datasheet speed on a
-/// plan at 95 %. Now the retreat
+/// A4 to 1.0005× (191, when the fix came) its datasheet speed on a plan at 95 %. Now the retreat
 /// is timed again at its start and lengthened where it must be (`schedule.retime_retreat`).
+/// Since the payload's vertical inertia no `thesis` episode of 2 000 (seed 1) passes the
+/// datasheet without it, but two still leave the plan's margin: 191 and 1167 reach 0.982 and
+/// 0.981 of it without the re-timing, 0.949 with it.
 #[test]
 fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool() {
     let envelope = Envelope::load("thesis").expect("built in");
-    for (index, mass) in [(191, 6.008)] {
-        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.retime_retreat = false);
-        assert!(
-            without.velocity_stop.as_ref().is_some_and(|v| v.joint == "A4" && v.phase == "retreat"),
-            "episode {index} as planned: {:?}",
-            without.velocity_stop
-        );
+    for (index, mass) in [(191, 6.008), (1167, 6.590)] {
+        let draw = envelope.draw(1, index);
+        assert!((draw.mass_kg - mass).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+        let mut sc = envelope.scenario(&draw);
+        let with = run_scenario(&sc).expect("runs").summary;
+        assert!(with.success && with.max_velocity_ratio() < 0.955, "episode {index}: {:?}, {}", with.failure, with.max_velocity_ratio());
+        sc.controller.schedule.retime_retreat = false;
+        let without = run_scenario(&sc).expect("runs").summary;
+        assert!(without.max_velocity_ratio() > 0.975, "episode {index} as planned: {}", without.max_velocity_ratio());
     }
 }
 
@@ -334,19 +338,22 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 30). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 3). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(141, 10.884), (30, 7.946)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(141, 10.884), (3, 7.035)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
 /// normal forces' couple (2·a·N·sin ψ) made the fingertips give way across the push and squared
-/// the parcel (episode 178: 10° drawn, 9.9° lost by the place; pinned now on 100 and 216). The grasp axis is now turned by
-/// the yaw perception sees (`grasp_along_yaw`).
+/// the parcel (episode 178: 10° drawn, 9.9° lost by the place). Since the model carries the
+/// payload's inertia along the vertical the couple drives the arms instead, in the squeeze
+/// (pinned on 57, 8.3 kg turned by −8.3°, and 63, 11.0 kg by −6.9°: A7 past its datasheet
+/// speed). The grasp axis is now turned by the yaw perception sees (`grasp_along_yaw`).
 #[test]
 fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
-    warehouse_saved(&[(100, 9.644), (216, 6.391)], |c| c.grasp_along_yaw = false, |s| s.failure.as_deref() == Some("turned"));
+    let in_the_squeeze = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "squeeze");
+    warehouse_saved(&[(57, 8.339), (63, 10.968)], |c| c.grasp_along_yaw = false, in_the_squeeze);
 }
 
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
@@ -364,11 +371,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 23 and 53). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 197). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(23, 9.377), (53, 9.815)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(110, 2.489), (197, 11.491)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -376,19 +383,21 @@ fn the_release_keeps_placing_the_parcel_along_the_push() {
 /// The master's grace past the planned end. A turned parcel's set-down lengthens the release
 /// and the retreat follows; at 3 s of grace an episode was cut off still retreating and counted
 /// `incomplete` (episode 287 of `warehouse` without regrasps, until the wrist's speed shield
-/// changed its carry). An episode now runs to its end and is judged there: episode 96 without
-/// regrasps, 8.0 s against the first 400's median 6.5 s, is placed (97 until the regrasp at 4°). Each regrasp lengthens the
-/// episode too, by what the master allows on top (episode 216: three regrasps, 19.3 s, placed).
+/// changed its carry). An episode now runs to its end and is judged there: episode 320 without
+/// regrasps, 9.0 s against the first 400's median 6.5 s, is placed (96 until the payload's
+/// vertical inertia, 97 until the regrasp at 4°). Each regrasp lengthens the
+/// episode too, by what the master allows on top (episode 842: three regrasps, 19.7 s, placed;
+/// 216 until the payload's vertical inertia, which now places it after two).
 #[test]
 fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    let draw = envelope.draw(1, 96);
-    assert!((draw.mass_kg - 5.625).abs() < 1e-3, "episode 96 draws {} kg", draw.mass_kg);
+    let draw = envelope.draw(1, 320);
+    assert!((draw.mass_kg - 10.331).abs() < 1e-3, "episode 320 draws {} kg", draw.mass_kg);
     let mut sc = envelope.scenario(&draw);
     sc.controller.schedule.max_regrasps = 0;
     let s = run_scenario(&sc).expect("runs").summary;
-    assert!(s.success && s.sim_time_s > 7.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
-    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 216))).expect("runs").summary;
+    assert!(s.success && s.sim_time_s > 8.5, "{:?}: {:?}, {} s", s.failure, s.failure_detail, s.sim_time_s);
+    let s = run_scenario(&envelope.scenario(&envelope.draw(1, 842))).expect("runs").summary;
     assert!(s.success && s.regrasps == 3 && s.sim_time_s > 19.0, "{:?} {} regrasps, {} s", s.failure, s.regrasps, s.sim_time_s);
 }
 
@@ -405,14 +414,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 134, 153 and 182) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 182, 238 and 155) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(134, 11.107), (153, 11.040), (182, 6.827)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(182, 6.827), (238, 6.559), (155, 11.120)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -427,12 +436,12 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 
 /// The `fastest` moves' acceleration, measured rather than explained (docs/campaign.md): with
 /// every move but the carry at the whole acceleration bounds, the regrasps of 11.3 kg (21) and
-/// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed; at 60 % of them
-/// (`limits.fastest_acceleration_fraction`) both are placed.
+/// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed (pinned now on 262, 5.0 kg, and
+/// 377, 1.7 kg); at 60 % of them (`limits.fastest_acceleration_fraction`) both are placed.
 #[test]
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(78, 8.447), (277, 11.660)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
+    warehouse_saved(&[(262, 4.994), (377, 1.664)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
 }
 
 /// The regrasp's window is the lift-off's. It counted the carry's lift of the moment, so a
@@ -457,12 +466,12 @@ fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
 /// the chain while leaving out A3's own share of it, J_3ᵀ W; the hold's PD made up the
 /// difference with A3 deflected by up to 4.6°, and as a regrasp let go of the squeeze A3 swung
 /// back, A5 and A7 turning against it to hold the tool, A7 past its datasheet speed (11.8 kg,
-/// 275, and 9.5 kg, 434, when the fix came; pinned now on 33, 2.4 kg, and 325, 10.3 kg). The chain's acceleration now leaves the push out and A3 carries its share
+/// 275, and 9.5 kg, 434, when the fix came; pinned now on 18, 11.6 kg, and 153, 11.0 kg). The chain's acceleration now leaves the push out and A3 carries its share
 /// (`hybrid.a3_contact_reaction`).
 #[test]
 fn an_arm_does_not_unwind_as_its_squeeze_lets_go() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(33, 2.412), (325, 10.256)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
+    warehouse_saved(&[(18, 11.628), (153, 11.040)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
 }
 
 /// The centred carry. A long parcel picked off to one side is reached at the pick with the tool
@@ -486,10 +495,22 @@ fn a_long_parcel_picked_off_to_one_side_is_carried_centred_first() {
 /// give way across the push by different amounts as the carry brakes a heavy parcel, and a
 /// regrasp's set-down may turn it (episode 1676, 8.8 kg: −0.3° to −4.5° in the regrasp, −12° at
 /// the carry's end). The line between the fingertips' targets now turns about the vertical
-/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 53 (9.8 kg) and 236
-/// (8.9 kg) ended turned by 6.5° and 6.9° without it.
+/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 236 (8.9 kg) and 267
+/// (11.8 kg) end turned without it (53 did until the payload's vertical inertia).
 #[test]
 fn a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips() {
-    warehouse_saved(&[(53, 9.815), (236, 8.942)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
+    warehouse_saved(&[(236, 8.942), (267, 11.769)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
 }
 
+
+/// A heavy parcel's pull on a fingertip turned the tool about the wrist, which the model saw as
+/// light, and the fingertip sagged: the grasp line tilted, the parcel pitched, met the floor
+/// pitched and settled along the push. With the payload's inertia along the vertical in the
+/// model (`estimator.vertical_payload_inertia`) both are placed; without it 1342 (11.5 kg)
+/// settled 22 mm along +x and 1186 (10.1 kg) 27 mm along −x.
+#[test]
+fn a_heavy_parcel_is_carried_level_by_fingertips_that_carry_its_inertia() {
+    let ablate = |p: &mut controller_fmu::control::Params| p.estimator.vertical_payload_inertia = false;
+    warehouse_saved(&[(1342, 11.538)], ablate, |s| missed_by(s, 0, 0.015));
+    warehouse_saved(&[(1186, 10.110)], ablate, |s| missed_by(s, 0, -0.015));
+}

@@ -298,6 +298,7 @@ pub static PORTS: &[Port] = &[
     real!(param "estimator.prior_mass_kg", SCALAR, Some("kg"), "The mass estimate at lift-off, from which the filter adapts (the thesis: 0)", |d, _| d.params.estimator.prior_mass_kg),
     real!(param "estimator.min_regressor", SCALAR, Some("N.m/kg"), "A joint whose regressor is below this is skipped", |d, _| d.params.estimator.min_regressor),
     boolean!(param "estimator.payload_inertia", SCALAR, "Put the estimated payload into the mass matrix too (eq. 3.40)", |d, _| d.params.estimator.payload_inertia),
+    boolean!(param "estimator.vertical_payload_inertia", SCALAR, "Without payload_inertia, put the estimated payload into the mass matrix along the vertical alone", |d, _| d.params.estimator.vertical_payload_inertia),
     real!(param "schedule.pregrasp_duration", SCALAR, Some("s"), "Joint-space move to the pre-grasp pose", |d, _| d.params.schedule.pregrasp_duration),
     real!(param "schedule.approach_duration", SCALAR, Some("s"), "Task-space approach to just short of contact", |d, _| d.params.schedule.approach_duration),
     real!(param "schedule.squeeze_duration", SCALAR, Some("s"), "Squeeze on the floor before lifting (force ramps up over its first half)", |d, _| d.params.schedule.squeeze_duration),

@@ -27,13 +27,28 @@ pub struct ArmEval {
     fingertip_velocity: Vector3<f64>,
 }
 
+/// The most payload mass per arm whose inertia M̂ carries (kg): half of 25 kg, above the
+/// heaviest parcel the arms squeeze and lift (docs/results.md, table 4.3 extended: 23 kg).
+pub const MAX_PAYLOAD_INERTIA_KG: f64 = 12.5;
+
+/// Which of the payload's inertia the model's M̂ carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PayloadInertia {
+    /// None: its weight only.
+    None,
+    /// A point mass at the contact moving with it along the vertical alone.
+    Vertical,
+    /// A point mass at the contact (eq. 3.40 as the thesis has it).
+    Full,
+}
+
 /// The payload the model carries at the contact.
 #[derive(Clone, Copy, Debug)]
 pub struct Payload {
     /// Its mass (kg): eqs. 3.40–3.41.
     pub mass: f64,
-    /// Whether its inertia enters M̂ too (eq. 3.40), or only its weight ĝ.
-    pub inertia: bool,
+    /// Where its inertia enters M̂ (eq. 3.40), besides its weight ĝ.
+    pub inertia: PayloadInertia,
     /// g_1(θ) (eq. 3.38): the joint torques that hold a unit mass at the contact, from
     /// [`payload_regressor`](super::estimator::payload_regressor) with a = 0.
     pub unit_weight: SVector<f64, 7>,
@@ -50,7 +65,15 @@ impl ArmEval {
         }
         let mass_matrix_robot = *state.mass_matrix();
         // eq. 3.40; without the payload's inertia M̂ is M_robot (no zero multiple of J_vᵀ J_v added).
-        let mass_matrix = if payload.inertia { mass_matrix_robot + state.payload_mass_matrix() * payload.mass } else { mass_matrix_robot };
+        // An estimate below zero (the filter's transient) has no inertia, so M̂ stays positive
+        // definite, and one beyond what the arms lift adds no more: the estimate is read from the
+        // torques, which carry this inertia's, and unbounded the two feed each other.
+        let inertia_mass = payload.mass.clamp(0.0, MAX_PAYLOAD_INERTIA_KG);
+        let mass_matrix = match payload.inertia {
+            PayloadInertia::None => mass_matrix_robot,
+            PayloadInertia::Vertical => mass_matrix_robot + state.payload_mass_matrix_along(&Vector3::z()) * inertia_mass,
+            PayloadInertia::Full => mass_matrix_robot + state.payload_mass_matrix() * inertia_mass,
+        };
         let fingertip_velocity = se3::rotation(kin.pose_world()) * (kin.jacobian_body().fixed_rows::<3>(3) * qd);
         Self {
             q: *kin.theta(),
@@ -161,7 +184,7 @@ mod tests {
     }
 
     /// With no payload the evaluation is the arm's own model; a 2 kg payload adds 2 g_1 to the
-    /// bias and, with `inertia`, 2 × the point-mass inertia to M; selecting the locked-A3 chain
+    /// bias and, with `inertia`, 2 × the point-mass inertia to M (or its vertical part); selecting the locked-A3 chain
     /// drops row and column 3; scattering puts a chain's values back with A3 = 0.
     #[test]
     fn payload_enters_bias_and_optionally_inertia_and_selection_round_trips() {
@@ -171,15 +194,20 @@ mod tests {
         let state = arm.state(&q);
         let kin = state.kinematics();
         let g1 = crate::control::estimator::payload_regressor(kin.jacobian_body(), kin.pose_world(), &Vector3::x(), 0.04, &Vector3::new(0.0, 0.0, 9.81));
-        let none = Payload { mass: 0.0, inertia: false, unit_weight: g1 };
+        let none = Payload { mass: 0.0, inertia: PayloadInertia::None, unit_weight: g1 };
         let bare = ArmEval::new(&state, &qd, None, &none);
         assert_eq!(bare.mass_matrix, *state.mass_matrix());
         assert_eq!(bare.bias, *state.gravity_forces());
         let light = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, ..none });
         assert!((light.bias - bare.bias - g1 * 2.0).amax() < 1e-12);
         assert_eq!(light.mass_matrix, bare.mass_matrix, "no inertia without `inertia`");
-        let heavy = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, inertia: true, ..none });
+        let heavy = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, inertia: PayloadInertia::Full, ..none });
         assert!((heavy.mass_matrix - bare.mass_matrix - state.payload_mass_matrix() * 2.0).amax() < 1e-12);
+        // Along the vertical only: the kinetic energy ½ m v_z² of the contact's vertical speed.
+        let hanging = ArmEval::new(&state, &qd, None, &Payload { mass: 2.0, inertia: PayloadInertia::Vertical, ..none });
+        let v_z = bare.fingertip_velocity().z;
+        assert!(((qd.transpose() * (hanging.mass_matrix - bare.mass_matrix) * qd)[0] - 2.0 * v_z * v_z).abs() < 1e-12);
+        assert!(((qd.transpose() * (heavy.mass_matrix - bare.mass_matrix) * qd)[0] - 2.0 * bare.fingertip_velocity().norm_squared()).abs() < 1e-12);
         let six = bare.select(&LOCKED_A3_DOFS);
         assert_eq!(six.mass_matrix[(2, 2)], bare.mass_matrix[(3, 3)]);
         assert_eq!(six.joint_velocity[2], qd[3]);

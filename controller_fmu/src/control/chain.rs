@@ -154,14 +154,14 @@ fn a3_hold_inertia(m: &SMatrix<f64, 7, 7>, chain: &Cholesky<6>, ratio: f64) -> f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::arm_eval::Payload;
+    use crate::control::arm_eval::{Payload, PayloadInertia};
     use crate::model::Arm;
     use nalgebra::Vector3;
 
     fn eval_at(q: [f64; 7], qd: [f64; 7]) -> ArmEval {
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
         let state = arm.state(&SVector::from(q));
-        let payload = Payload { mass: 0.0, inertia: false, unit_weight: SVector::zeros() };
+        let payload = Payload { mass: 0.0, inertia: PayloadInertia::None, unit_weight: SVector::zeros() };
         ArmEval::new(&state, &SVector::from(qd), None, &payload)
     }
 

@@ -63,6 +63,15 @@ pub struct EstimatorParams {
     /// 240 Hz the normal forces then oscillate at the Nyquist rate (measured: 5 kg, 0.2 m,
     /// 2 s: contact lost 0.6 s into the carry with it, success without).
     pub payload_inertia: bool,
+    /// Without `payload_inertia`, put the estimated payload into the mass matrix along the
+    /// vertical alone: there friction carries the parcel's weight and it moves with the
+    /// fingertips, while along the push the squeeze is force-controlled and across it the parcel
+    /// swings about the grasp axis on torsional friction (not in the thesis). Without it a
+    /// heavy parcel's pull on the fingertip turns the tool about the wrist, a direction the
+    /// model sees as light (A5–A7 only), and the fingertip sags: 24 mm at arm 2 as warehouse
+    /// episode 1342's carry brakes its descent, the grasp line tilting by 7.7° and the parcel
+    /// pitching by 10°, which it still did as it met the floor.
+    pub vertical_payload_inertia: bool,
     /// The estimate at lift-off (kg), from which the filter adapts; the thesis starts from 0.
     /// Until the filter has caught up, the arms carry the prior's weight in their model: from 0
     /// a heavy parcel lagged its lift by 12 mm and the arms' catch-up took A4 past its datasheet
@@ -79,6 +88,7 @@ impl Default for EstimatorParams {
             combination: EstimateCombination::Mean,
             min_regressor: 0.5,
             payload_inertia: false,
+            vertical_payload_inertia: true,
             prior_mass_kg: 4.0,
         }
     }
@@ -279,13 +289,13 @@ mod tests {
     /// samples are still reported but the estimate does not move.
     #[test]
     fn a_static_payload_gives_its_mass_at_every_joint_and_one_filter_step() {
-        use crate::control::arm_eval::{ArmEval, Payload};
+        use crate::control::arm_eval::{ArmEval, Payload, PayloadInertia};
         use crate::model::{Arm, ChainMode};
         let params = Params::default();
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
         let q = SVector::<f64, 7>::from([0.3, 0.8, 0.0, -1.2, 0.1, 0.9, -0.2]);
         let state = arm.state(&q);
-        let payload = Payload { mass: 0.0, inertia: false, unit_weight: SVector::zeros() };
+        let payload = Payload { mass: 0.0, inertia: PayloadInertia::None, unit_weight: SVector::zeros() };
         let e = ArmEval::new(&state, &SVector::zeros(), None, &payload);
         let push = [Vector3::x(), -Vector3::x()];
         let phi = payload_regressor(&e.jacobian_body, &e.pose, &push[0], params.fingertip_radius, &-Vector3::from(params.gravity));

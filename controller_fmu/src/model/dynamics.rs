@@ -156,6 +156,15 @@ impl<const N: usize> ModelState<N> {
         jv.transpose() * jv
     }
 
+    /// The mass matrix of a unit point mass at the tip that moves with it along the world unit
+    /// vector `direction` alone: `J_dᵀ J_d` with `J_d = dᵀ R J_v` the row of the tip's speed
+    /// along it.
+    pub fn payload_mass_matrix_along(&self, direction: &nalgebra::Vector3<f64>) -> SMatrix<f64, N, N> {
+        let body = crate::model::se3::rotation(&self.kinematics.pose_world).transpose() * direction;
+        let row = body.transpose() * self.kinematics.jacobian_body.fixed_rows::<3>(3);
+        row.transpose() * row
+    }
+
     /// Λ, J̄ᵀ and η of the arm alone (eqs. 3.21–3.22); see [`TaskSpace`].
     ///
     /// # Errors
