@@ -191,7 +191,7 @@ fn time_bare_mj_step(plant: &mut MujocoPlant, sc: &Scenario, torques: &[[[f64; 7
 /// (`task_space_torques` on the locked-A3 chain toward the current pose with a push), and one
 /// σ_min of both arms.
 fn time_stages(sc: &Scenario, inputs: &[Inputs]) -> Result<[f64; 4]> {
-    use controller_fmu::control::arm_eval::{ArmEval, Payload, PayloadInertia, sigma_min};
+    use controller_fmu::control::arm_eval::{ArmEval, Payload, sigma_min};
     use controller_fmu::control::chain::task_space_torques;
     use controller_fmu::control::estimator::payload_regressor;
     use controller_fmu::control::hybrid::{HybridState, HybridTarget};
@@ -222,7 +222,7 @@ fn time_stages(sc: &Scenario, inputs: &[Inputs]) -> Result<[f64; 4]> {
     let evaluate = |(state, qd, c): &(controller_fmu::model::ModelState<7>, SVector<f64, 7>, SVector<f64, 7>)| {
         let kin = state.kinematics();
         let g1 = payload_regressor(kin.jacobian_body(), kin.pose_world(), &Vector3::x(), p.fingertip_radius, &weight);
-        ArmEval::new(state, qd, Some(*c), &Payload { mass: 2.5, inertia: if p.estimator.payload_inertia { PayloadInertia::Full } else { PayloadInertia::None }, unit_weight: g1 })
+        ArmEval::new(state, qd, Some(*c), &Payload { mass: 2.5, inertia: p.estimator.inertia(), unit_weight: g1 })
     };
     let start = Instant::now();
     for x in &states {

@@ -799,8 +799,8 @@ pub const FIXES: [Fix; 22] = [
         fix: "The estimated payload enters M̂ along the vertical alone (`estimator.vertical_payload_inertia`, J_zᵀ J_z m̂/2 per arm, \
               J_z the fingertip's vertical speed row): vertically friction carries the parcel and it moves with the fingertips, along \
               the push the squeeze is force-controlled, across it the parcel swings about the grasp axis on torsional friction. \
-              Replay 1342's pitch stays within 1°. All 2 000 `warehouse` parcels: 151 failures without, 111 with (`missed_target` \
-              65 to 44, velocity stops 71 to 50); the whole point mass (eq. 3.40) gave 142 (A7 stops in the carry 12 to 27), across \
+              Replay 1342's pitch stays between −1.1° and +2.2° through the carry and the release (placed 5.1 mm off). All \
+              2 000 `warehouse` parcels: 151 failures without, 111 with (`missed_target` 65 to 44, velocity stops 71 to 50); the whole point mass (eq. 3.40) gave 142 (A7 stops in the carry 12 to 27), across \
               and vertical 186 (A7 stops in the regrasp 24 to 72); `thesis` 3 failures either way",
         ablation: "estimator.vertical_payload_inertia = false",
         ablate: |p| p.estimator.vertical_payload_inertia = false,
@@ -920,11 +920,8 @@ pub fn release_shift(samples: &[crate::master::Sample], size: &[f64; 3], place: 
     let start = samples.iter().position(|s| s.outputs.phase == Phase::Release)?;
     let xy = |s: &crate::master::Sample| [s.sensors.parcel_position[0], s.sensors.parcel_position[1]];
     let (first, last) = (xy(&samples[start]), xy(samples.last()?));
-    let lowest = |s: &crate::master::Sample| {
-        let q = s.sensors.parcel_quat;
-        let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])).to_rotation_matrix().into_inner();
-        s.sensors.parcel_position[2] - 0.5 * (0..3).map(|k| r[(2, k)].abs() * size[k]).sum::<f64>()
-    };
+    // The lowest corner's height above the floor: the centre's less the half side and the drop.
+    let lowest = |s: &crate::master::Sample| s.sensors.parcel_position[2] - 0.5 * size[2] - controller_fmu::control::grip::corner_drop(&s.sensors.parcel_quat, size);
     let settling = samples[start..].iter().find(|s| lowest(s) < TOUCH_DOWN).map(|s| settling_shift(&s.sensors.parcel_quat, size));
     Some(ReleaseShift { at_release: [first[0] - place[0], first[1] - place[1]], moved: [last[0] - first[0], last[1] - first[1]], settling })
 }

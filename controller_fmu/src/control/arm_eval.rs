@@ -70,9 +70,9 @@ impl ArmEval {
         // torques, which carry this inertia's, and unbounded the two feed each other.
         let inertia_mass = payload.mass.clamp(0.0, MAX_PAYLOAD_INERTIA_KG);
         let mass_matrix = match payload.inertia {
-            PayloadInertia::None => mass_matrix_robot,
-            PayloadInertia::Vertical => mass_matrix_robot + state.payload_mass_matrix_along(&Vector3::z()) * inertia_mass,
-            PayloadInertia::Full => mass_matrix_robot + state.payload_mass_matrix() * inertia_mass,
+            PayloadInertia::Vertical if inertia_mass > 0.0 => mass_matrix_robot + state.payload_mass_matrix_along(&Vector3::z()) * inertia_mass,
+            PayloadInertia::Full if inertia_mass > 0.0 => mass_matrix_robot + state.payload_mass_matrix() * inertia_mass,
+            _ => mass_matrix_robot,
         };
         let fingertip_velocity = se3::rotation(kin.pose_world()) * (kin.jacobian_body().fixed_rows::<3>(3) * qd);
         Self {

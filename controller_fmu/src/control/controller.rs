@@ -12,7 +12,7 @@
 use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::arm_eval::{ArmEval, Payload, PayloadInertia};
+use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, task_space_torques, wrist_speed_shield};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
@@ -286,11 +286,7 @@ impl Controller {
             let weight = -Vector3::from(p.gravity);
             Payload {
                 mass: if adaptive { 0.5 * m_hat * held_share } else { 0.0 },
-                inertia: match (p.estimator.payload_inertia, p.estimator.vertical_payload_inertia) {
-                    (true, _) => PayloadInertia::Full,
-                    (false, true) => PayloadInertia::Vertical,
-                    (false, false) => PayloadInertia::None,
-                },
+                inertia: p.estimator.inertia(),
                 unit_weight: payload_regressor(kin.jacobian_body(), kin.pose_world(), &plan.push[arm], p.fingertip_radius, &weight),
             }
         };

@@ -20,7 +20,7 @@
 use nalgebra::{Matrix4, Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::arm_eval::ArmEval;
+use super::arm_eval::{ArmEval, PayloadInertia};
 use super::hybrid::constraint_body;
 use super::io::Inputs;
 use super::params::Params;
@@ -77,6 +77,18 @@ pub struct EstimatorParams {
     /// a heavy parcel lagged its lift by 12 mm and the arms' catch-up took A4 past its datasheet
     /// speed. The default is the middle of what the cell lifts (`squeeze_mass_kg` = 8 kg the most).
     pub prior_mass_kg: f64,
+}
+
+impl EstimatorParams {
+    /// Where the estimated payload's inertia enters M̂: the whole point mass with
+    /// `payload_inertia`, else along the vertical with `vertical_payload_inertia`, else nowhere.
+    pub fn inertia(&self) -> PayloadInertia {
+        match (self.payload_inertia, self.vertical_payload_inertia) {
+            (true, _) => PayloadInertia::Full,
+            (false, true) => PayloadInertia::Vertical,
+            (false, false) => PayloadInertia::None,
+        }
+    }
 }
 
 impl Default for EstimatorParams {
@@ -289,7 +301,7 @@ mod tests {
     /// samples are still reported but the estimate does not move.
     #[test]
     fn a_static_payload_gives_its_mass_at_every_joint_and_one_filter_step() {
-        use crate::control::arm_eval::{ArmEval, Payload, PayloadInertia};
+        use crate::control::arm_eval::{ArmEval, Payload};
         use crate::model::{Arm, ChainMode};
         let params = Params::default();
         let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
