@@ -175,10 +175,10 @@ pub fn bench_scenario_on(physics: Physics) -> Scenario {
 /// sensing, clipping or checks) after a reset (not timed).
 fn time_bare_mj_step(plant: &mut MujocoPlant, sc: &Scenario, torques: &[[[f64; 7]; 2]]) -> Result<f64> {
     plant.reset(&sc.scene)?;
-    let n = plant_api::substeps(sc.controller.control_step, sc.scene.effective_timestep())?;
+    let h = sc.controller.control_step;
     let start = Instant::now();
     for tau in torques {
-        plant.bare_mj_step(black_box(tau), n);
+        plant.bare_mj_step(black_box(tau), h)?;
     }
     let t = start.elapsed().as_secs_f64();
     plant.reset(&sc.scene)?;
@@ -520,10 +520,21 @@ physics costs 0.50 of 1/960 s, at 1/240 s 0.26, but 1/240 s moved final position
 nor cost (the Newton solver converges in a few iterations); 10 line-search iterations let the
 benchmark parcel slip out; `noslip_iterations = 4` held the parcels better than `accurate` does
 and so moved final positions by up to 36 mm (28 of 60 beyond the bounds): not the same physics.
-Hence `fast` = 1/480 s and condim 4. At seed 1 the episodes beyond 2 mm or 1 % were all ones
-in which the parcel slides in the grasp during the carry (max slip 3.5–10 mm, final errors
-9–31 mm): how far it slides depends on the stick–slip of the contact, which the step size
-shifts; the verdicts agree.
+Hence `fast` = 1/480 s and condim 4. Then, per `thesis` episode 3 (seed 1; callgrind, the
+campaign's whole episode with its plan, 871 M instructions): one whole 1/240 s step while the
+arms move free (the approach from the start, the retreat; half an episode's steps, where a
+substep costs little: nothing but the parcel's rest on the floor to solve) 737 M; `Euler`
+instead of `implicitfast` (no damping in the scene, so the same integration without the
+second factorisation of M) 687 M; no collisions on links 0–3, which no parcel of 2000
+`warehouse` episodes ever touched (links 5–7 did) 661 M; the final position moved by under a
+micrometre. A sparse Jacobian (795 M) and the CG solver (836 M) cost more.
+
+The disagreements at seed 1 with these settings (1000 episodes): 653 and 676 end just over
+2 mm apart; 810 8.3 mm apart, missing the place by 17.8 / 24.5 mm on either profile (a parcel
+that settles after the release, as the missed targets of docs/campaign.md do); 952's mass
+estimates differ by 5.4 %: in its regrasp arm 2's wrist goes unstable on both profiles (A7 at
+159 / 144 rad/s near the wrist singularity, A6 at 0.12 rad, σ_min 0.05), after which the two
+are different episodes (on `thesis`, with the limits enforced, that is a velocity stop).
 
 The plant's `mj_step1`/`mj_step2` split (no `mj_forward` per step) leaves the trajectory for a
 given torque sequence bit-identical to plain `mj_step` (tested); what changes is the sensed

@@ -13,7 +13,8 @@ use parcel_lift::plants::PlantKind;
 use plant_api::Physics;
 
 /// The default episode on `fast` succeeds as on `accurate`, its final position within 2 mm and
-/// its mass estimate within 1 % (measured: 0.01 mm and 0.03 %).
+/// its mass estimate within 1 % (measured: 0.10 mm and 0.02 %), its arms at the squeeze within
+/// 1 mrad (measured 0.03 mrad) after the approach's free-motion steps.
 #[test]
 fn the_default_episode_agrees_on_both_profiles() {
     let accurate = Scenario::default();
@@ -30,6 +31,18 @@ fn the_default_episode_agrees_on_both_profiles() {
     assert!(d < 2e-3, "final positions {pa:?} and {pf:?} differ by {d} m");
     let (ma, mf) = (a.summary.mass_estimate_kg, f.summary.mass_estimate_kg);
     assert!((ma - mf).abs() < 0.01 * ma, "m̂ {ma} against {mf}");
+    // The approach from the start runs in `fast`'s whole free-motion steps: the arms arrive at
+    // the squeeze where they do on `accurate`, having moved as fast.
+    let at_squeeze = |e: &parcel_lift::master::Episode| e.samples.iter().find(|s| s.outputs.phase == Phase::Squeeze).unwrap().sensors.q;
+    let (qa, qf) = (at_squeeze(&a), at_squeeze(&f));
+    let dq = qa.iter().flatten().zip(qf.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let peak = |e: &parcel_lift::master::Episode| {
+        e.samples.iter().take_while(|s| s.outputs.phase != Phase::Squeeze).flat_map(|s| s.sensors.qd.into_iter().flatten()).fold(0.0, |m: f64, v| m.max(v.abs()))
+    };
+    let (va, vf) = (peak(&a), peak(&f));
+    println!("at the squeeze: joints differ by up to {dq:.2e} rad; peak joint speed before it {va:.4} / {vf:.4} rad/s");
+    assert!(dq < 1e-3, "{qa:?} against {qf:?}");
+    assert!((va - vf).abs() < 0.01 * va, "{va} against {vf}");
 }
 
 /// σ_min is computed at the first step of each phase and every SIGMA_MIN_PERIOD steps after,

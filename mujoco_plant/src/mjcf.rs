@@ -25,7 +25,7 @@
 //! | --- | --- |
 //! | fingertip–parcel | explicit `<pair>`, condim 6 (4 in the `fast` profile), friction (μ, μ, torsional, rolling, rolling) |
 //! | floor–parcel | explicit `<pair>`, condim 3, friction `floor_friction` |
-//! | arm link–parcel | dynamic (bits 4↔2), condim 3, friction μ |
+//! | arm link–parcel | dynamic (bits 4↔2), condim 3, friction μ (links 4–7 only in `fast`, see [`link_collides`]) |
 //! | fingertip–floor | dynamic (bits 8↔1), condim 6 (4 in `fast`) |
 //! | arm–arm, arm self-collision, arm link–floor, fingertip–arm | none |
 //!
@@ -33,7 +33,7 @@
 //! floor model); a fingertip driven into the floor does touch it.
 //!
 //! # Options
-//! `integrator="implicitfast"`, `cone="elliptic"`, `impratio="10"` (a squeezed parcel slides
+//! `integrator="implicitfast"` (`Euler` in `fast`: the same integration here, see [`integrator`]), `cone="elliptic"`, `impratio="10"` (a squeezed parcel slides
 //! out of pyramidal cones at impratio 1), `timestep` and `gravity` from the scene,
 //! `angle="radian"`.
 
@@ -283,6 +283,28 @@ fn fingertip_condim(spec: &SceneSpec) -> u32 {
     }
 }
 
+/// Whether the capsules of the link `depth` joints from the base collide with the parcel: all
+/// in `accurate`; in `fast` links 4–7 (the forearm and the wrist). Over all 2000 `warehouse`
+/// episodes at seed 1 on `accurate` only links 5–7 ever touched a parcel, and the collision
+/// checks of links 0–3 cost 4 % of an episode's instructions (callgrind).
+fn link_collides(spec: &SceneSpec, depth: usize) -> bool {
+    match spec.physics {
+        Physics::Accurate => true,
+        Physics::Fast => depth >= 4,
+    }
+}
+
+/// `implicitfast` in `accurate`; semi-implicit `Euler` in `fast`. The scene has no joint
+/// damping and its motors no velocity gain, so implicitfast's velocity derivative is zero and it
+/// only factors M a second time: on `thesis` episode 3 (seed 1) Euler moved the final position
+/// by under a micrometre and saved 7 % of the episode's instructions (callgrind).
+fn integrator(spec: &SceneSpec) -> &'static str {
+    match spec.physics {
+        Physics::Accurate => "implicitfast",
+        Physics::Fast => "Euler",
+    }
+}
+
 fn header(x: &mut Xml, spec: &SceneSpec) {
     x.leaf("compiler", &[("angle", "radian".into()), ("inertiafromgeom", "false".into()), ("autolimits", "true".into())]);
     // Both profiles keep MuJoCo's solver defaults: measured on the benchmark episode at 1/480 s,
@@ -292,7 +314,7 @@ fn header(x: &mut Xml, spec: &SceneSpec) {
     let option = vec![
         ("timestep", num(spec.effective_timestep())),
         ("gravity", nums(&spec.gravity)),
-        ("integrator", "implicitfast".into()),
+        ("integrator", integrator(spec).into()),
         ("cone", "elliptic".into()),
         ("impratio", "10".into()),
     ];
@@ -416,7 +438,8 @@ impl ArmGen<'_> {
                         ("fromto", nums(&[0.0, 0.0, 0.0, to[0], to[1], to[2]])),
                         ("size", num(capsule_radius(depth))),
                     ];
-                    a.extend(self.contact_attrs(BIT_LINK, BIT_PARCEL, 3));
+                    let (contype, conaffinity) = if link_collides(self.spec, depth) { (BIT_LINK, BIT_PARCEL) } else { (0, 0) };
+                    a.extend(self.contact_attrs(contype, conaffinity, 3));
                     a.push(("rgba", self.rgba.into()));
                     x.leaf("geom", &a);
                 }

@@ -2,9 +2,18 @@
 
 use mujoco_rs::prelude::*;
 use plant_api::robot::TorqueLatch;
-use plant_api::{Actuation, N_ARMS, N_JOINTS, Plant, PlantError, SceneSpec, Sensors, substeps};
+use plant_api::{Actuation, N_ARMS, N_JOINTS, Physics, Plant, PlantError, SceneSpec, Sensors, substeps};
 
 use crate::mjcf::{self, ARM_PREFIXES, PARCEL};
+
+/// How far (m) every fingertip must be from the parcel and the floor for the `fast` profile's
+/// free-motion step: a fingertip at 1.5 m/s, faster than any reference asks, covers 6 mm in a
+/// 1/240 s step, so it is stepped finely again a few steps before it touches.
+const FREE_MOTION_CLEARANCE: f64 = 0.02;
+/// Below these speeds (m/s, rad/s) the parcel rests on the floor; one that still settles after
+/// the release is stepped finely.
+const REST_SPEED: f64 = 0.01;
+const REST_RATE: f64 = 0.05;
 
 /// The MuJoCo data type the plant owns; the data owns its model (boxed, so nothing is
 /// self-referential).
@@ -230,19 +239,24 @@ impl MujocoPlant {
         (pick(&jp), pick(&jr))
     }
 
-    /// `mj_step` `n` times with `tau` written to the motors' controls: no clipping, no checks,
-    /// no sensing. The floor that `parcel-lift bench` measures the plant's own step against;
+    /// `mj_step` over a control step of `h` s, in the plant's substeps, with `tau` written to the
+    /// motors' controls: no clipping, no checks, no sensing. The floor that `parcel-lift bench` measures the plant's own step against;
     /// the plant is left with a forward-inconsistent data (call [`reset`](Plant::reset) after).
-    pub fn bare_mj_step(&mut self, tau: &[[f64; N_JOINTS]; N_ARMS], n: usize) {
+    ///
+    /// # Errors
+    /// [`PlantError::StepLength`] if `h` is not a multiple of the scene's timestep.
+    pub fn bare_mj_step(&mut self, tau: &[[f64; N_JOINTS]; N_ARMS], h: f64) -> Result<(), PlantError> {
         let ctrl = self.data.ctrl_mut();
         for (arm, a) in self.idx.arms.iter().enumerate() {
             for j in 0..N_JOINTS {
                 ctrl[a.ctrl[j]] = tau[arm][j];
             }
         }
-        for _ in 0..n {
+        // The plant's substeps (the free-motion step of `fast` included): the same physics.
+        for _ in 0..self.set_substeps(h)? {
             self.data.step();
         }
+        Ok(())
     }
 
     /// Saves the current state (to [`restore`](Self::restore) later, e.g. to rerun from a
@@ -311,6 +325,51 @@ impl MujocoPlant {
             .filter(|(_, c)| (c.geom[0] == tip && c.geom[1] == parcel) || (c.geom[0] == parcel && c.geom[1] == tip))
             .map(|(i, _)| self.data.contact_force(i)[0])
             .sum()
+    }
+
+    /// Sets MuJoCo's timestep for a control step of `h` s from the current state and returns
+    /// the number of substeps: the profile's [`effective_timestep`](SceneSpec::effective_timestep),
+    /// or in `fast` one step of `h` while the arms move free ([`in_free_motion`](Self::in_free_motion)):
+    /// nothing then touches the arms and the parcel rests, the motion the accurate step would
+    /// resolve is the arms' alone, and the step costs a quarter of two substeps with contacts.
+    fn set_substeps(&mut self, h: f64) -> Result<usize, PlantError> {
+        let dt = self.spec.effective_timestep();
+        let n = substeps(h, dt)?;
+        let (n, dt) = if self.spec.physics == Physics::Fast && self.in_free_motion() { (1, h) } else { (n, dt) };
+        if self.data.model_opt().timestep != dt {
+            self.data.model_opt_mut().timestep = dt;
+        }
+        Ok(n)
+    }
+
+    /// Whether nothing touches the arms, the parcel rests on the floor and every fingertip is
+    /// at least [`FREE_MOTION_CLEARANCE`] from the parcel and the floor (the contacts and poses
+    /// of the last `mj_step1`).
+    fn in_free_motion(&self) -> bool {
+        let (parcel, floor) = (self.idx.parcel_geom as i32, self.idx.floor_geom as i32);
+        let only_parcel_on_floor = self.data.contact().iter().all(|c| (c.geom[0] == parcel && c.geom[1] == floor) || (c.geom[0] == floor && c.geom[1] == parcel));
+        if !only_parcel_on_floor {
+            return false;
+        }
+        let (qvel, pd) = (self.data.qvel(), self.idx.parcel_dof);
+        let speed = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if speed(&qvel[pd..pd + 3]) > REST_SPEED || speed(&qvel[pd + 3..pd + 6]) > REST_RATE {
+            return false;
+        }
+        let (xpos, xmat, size) = (self.data.geom_xpos(), self.data.geom_xmat(), self.model().geom_size());
+        let (c, r, half) = (xpos[self.idx.parcel_geom], xmat[self.idx.parcel_geom], size[self.idx.parcel_geom]);
+        self.idx.arms.iter().all(|a| {
+            let tip = xpos[a.fingertip_geom];
+            let radius = size[a.fingertip_geom][0];
+            let d: [f64; 3] = std::array::from_fn(|k| tip[k] - c[k]);
+            // The tip in the box's frame, clamped to the box: the nearest point of the box.
+            let outside = (0..3).map(|i| {
+                let local: f64 = (0..3).map(|k| r[3 * k + i] * d[k]).sum();
+                (local.abs() - half[i]).max(0.0)
+            });
+            let to_box = outside.map(|e| e * e).sum::<f64>().sqrt();
+            to_box - radius > FREE_MOTION_CLEARANCE && tip[2] - radius > FREE_MOTION_CLEARANCE
+        })
     }
 
     /// Contacts between the parcel and any geom but the fingertips and the floor.
@@ -416,7 +475,6 @@ impl Plant for MujocoPlant {
     }
 
     fn step(&mut self, h: f64) -> Result<(), PlantError> {
-        let n = substeps(h, self.spec.effective_timestep())?;
         self.torques.check()?;
         let time = self.data.time();
         // (A warning of the last step's closing mj_step1, which checks qpos and qvel, too.)
@@ -428,6 +486,7 @@ impl Plant for MujocoPlant {
         // rest are step1 + step2 = mj_step. The step ends in mj_step1 for the new state, whose
         // mj_step2 is the next step's first substep: no mj_forward, whose constraint solve
         // would only be repeated by that mj_step2.
+        let n = self.set_substeps(h)?;
         for i in 0..n {
             if i > 0 {
                 self.data.step1();

@@ -163,8 +163,9 @@ fn options_and_contact_parameters_hold() {
     assert_eq!(m.body_mass()[parcel], 5.0);
 }
 
-/// The fast profile doubles the timestep and drops the fingertips' rolling friction (condim 4),
-/// and changes nothing else in the options; `accurate` is the scene as it always was.
+/// The fast profile doubles the timestep, drops the fingertips' rolling friction (condim 4),
+/// integrates with Euler and lets only links 4-7 touch the parcel; `accurate` is the scene as it
+/// always was.
 #[test]
 fn the_fast_profile_doubles_the_step_and_uses_condim_4() {
     let spec = SceneSpec { physics: Physics::Fast, ..SceneSpec::default() };
@@ -184,8 +185,23 @@ fn the_fast_profile_doubles_the_step_and_uses_condim_4() {
     for arm in &fast.indices().arms {
         assert_eq!(f.geom_condim()[arm.fingertip_geom], 4);
     }
-    // Only the timestep and the condims differ in the generated MJCF.
-    let strip = |x: &str| x.replace("condim=\"4\"", "condim=\"6\"").replace(&format!("timestep=\"{}\"", 2.0 / 960.0), &format!("timestep=\"{}\"", 1.0 / 960.0));
+    // Links 0-3 do not collide in `fast`, 4-7 do.
+    for prefix in mjcf::ARM_PREFIXES {
+        for link in 0..8 {
+            let g = f.name_to_id(MjtObjBase::mjOBJ_GEOM, &format!("{prefix}iiwa_link_{link}_capsule0")).unwrap();
+            let expect = if link >= 4 { (4, 2) } else { (0, 0) };
+            assert_eq!((f.geom_contype()[g], f.geom_conaffinity()[g]), expect, "{prefix} link {link}");
+            assert_eq!((a.geom_contype()[g], a.geom_conaffinity()[g]), (4, 2), "{prefix} link {link}");
+        }
+    }
+    // Only the timestep, the integrator, the condims and those links differ in the generated MJCF.
+    assert_eq!((f.opt().integrator, a.opt().integrator), (MjtIntegrator::mjINT_EULER as i32, MjtIntegrator::mjINT_IMPLICITFAST as i32));
+    let strip = |x: &str| {
+        x.replace("condim=\"4\"", "condim=\"6\"")
+            .replace(&format!("timestep=\"{}\"", 2.0 / 960.0), &format!("timestep=\"{}\"", 1.0 / 960.0))
+            .replace("integrator=\"Euler\"", "integrator=\"implicitfast\"")
+            .replace("contype=\"0\" conaffinity=\"0\" condim=\"3\"", "contype=\"4\" conaffinity=\"2\" condim=\"3\"")
+    };
     assert_eq!(strip(fast.scene_xml()), accurate.scene_xml());
 }
 
@@ -564,7 +580,7 @@ fn plant_step_equals_plain_mj_step() {
         let tip = p.fingertip_position(0);
         let reach = 0.5 * spec.parcel_size[0] + spec.fingertip_radius - 0.003;
         p.set_parcel_state([tip[0] + reach, tip[1], tip[2]], [1.0, 0.0, 0.0, 0.0], [0.0; 6]);
-        let mut touching = 0;
+        let (mut touching, mut free_steps) = (0, 0);
         let mut d = MjData::new(Box::new(p.model().clone()));
         d.copy_state_from_data(p.data(), MjtState::mjSTATE_INTEGRATION as u32).unwrap();
         let h = 1.0 / 240.0;
@@ -574,7 +590,13 @@ fn plant_step_equals_plain_mj_step() {
             p.apply(&tau);
             d.ctrl_mut().copy_from_slice(p.data().ctrl());
             p.step(h).unwrap();
-            for _ in 0..substeps {
+            // The plant's substeps of this step: `fast` takes one whole step in free motion.
+            let dt = p.model().opt().timestep;
+            let n = (h / dt).round() as usize;
+            assert!(n == substeps || (physics == Physics::Fast && n == 1), "{physics:?} step {k}: {n} substeps");
+            free_steps += usize::from(n == 1 && substeps > 1);
+            d.model_opt_mut().timestep = dt;
+            for _ in 0..n {
                 d.step();
             }
             assert_eq!(p.data().qpos(), d.qpos(), "{physics:?} step {k}");
@@ -595,7 +617,51 @@ fn plant_step_equals_plain_mj_step() {
         }
         // Measured: 5 steps on accurate before the parcel is pushed off.
         assert!(touching >= 3, "{physics:?}: the fingertip pressed on the parcel in {touching} steps");
+        println!("{physics:?}: {free_steps} of 60 steps whole (free motion)");
     }
+}
+
+/// `fast` steps a control step whole while the arms move free (nothing touches them, the parcel
+/// rests, every fingertip 2 cm or more from the parcel and the floor) and in two substeps
+/// otherwise; `accurate` always in four.
+#[test]
+fn the_fast_profile_steps_free_motion_whole() {
+    let h = 1.0 / 240.0;
+    // The parcel, put on the floor, settles into its soft contact over its first few steps.
+    let q1 = [0.3, 0.8, 0.0, -1.2, 0.2, 0.9, 0.0];
+    let mut bent = plant();
+    bent.set_arm_state(0, &q1, &[0.0; N_JOINTS]);
+    let tip = bent.fingertip_position(0);
+    let substep_after_a_step = |physics: Physics, tip_gap: Option<f64>, parcel_speed: f64| {
+        // A parcel as tall as twice the bent arm's fingertip height: its centre level with it.
+        let spec = SceneSpec { physics, parcel_size: [0.2, 0.2, 2.0 * tip[2]], ..SceneSpec::default() };
+        let mut p = MujocoPlant::new(&spec).unwrap();
+        if let Some(gap) = tip_gap {
+            // Arm 1's fingertip `gap` from the parcel's −x face (negative: into it).
+            p.set_arm_state(0, &q1, &[0.0; N_JOINTS]);
+            let reach = 0.5 * spec.parcel_size[0] + spec.fingertip_radius + gap;
+            p.set_parcel_state([tip[0] + reach, tip[1], tip[2]], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, parcel_speed, 0.0]);
+        } else if parcel_speed != 0.0 {
+            let [x, y] = spec.parcel_start_xy;
+            p.set_parcel_state([x, y, 0.5 * spec.parcel_size[2]], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, parcel_speed, 0.0]);
+        }
+        let steps = if parcel_speed == 0.0 { 20 } else { 1 };
+        for _ in 0..steps {
+            let hold = hold_torques(&p);
+            p.apply(&hold);
+            p.step(h).unwrap();
+        }
+        p.model().opt().timestep
+    };
+    // Upright arms, the parcel at rest on the floor.
+    assert_eq!(substep_after_a_step(Physics::Fast, None, 0.0), h);
+    assert_eq!(substep_after_a_step(Physics::Accurate, None, 0.0), h / 4.0);
+    // The parcel sliding at 5 cm/s.
+    assert_eq!(substep_after_a_step(Physics::Fast, None, 0.05), h / 2.0);
+    // A fingertip 1 cm from the parcel, 3 mm into it; 5 cm away.
+    assert_eq!(substep_after_a_step(Physics::Fast, Some(0.01), 0.0), h / 2.0);
+    assert_eq!(substep_after_a_step(Physics::Fast, Some(-0.003), 0.0), h / 2.0);
+    assert_eq!(substep_after_a_step(Physics::Fast, Some(0.05), 0.0), h);
 }
 
 #[test]

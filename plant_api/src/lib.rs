@@ -114,9 +114,12 @@ pub enum Physics {
     #[default]
     Accurate,
     /// For campaigns: twice the timestep (1/480 s by default: two substeps per 1/240 s control
-    /// step) and condim 4 on the fingertip contacts (torsional friction without rolling
-    /// friction, which fixed fingertips do not need); the solver as in `accurate`. Its agreement
-    /// with `accurate` is measured in docs/performance.md.
+    /// step), and one whole step while the arms move free (nothing touches them, the parcel
+    /// rests, every fingertip at least 2 cm from the parcel and the floor: the approach from
+    /// the start, the retreat); condim 4 on the fingertip contacts (torsional friction without
+    /// rolling friction, which fixed fingertips do not need); the `Euler` integrator (the same
+    /// integration as `implicitfast` in a scene without damping); the solver as in `accurate`.
+    /// Its agreement with `accurate` is measured in docs/performance.md.
     Fast,
 }
 
