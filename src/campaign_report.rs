@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 22] = [
+pub const FIXES: [Fix; 23] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -805,6 +805,25 @@ pub const FIXES: [Fix; 22] = [
         ablation: "estimator.vertical_payload_inertia = false",
         ablate: |p| p.estimator.vertical_payload_inertia = false,
         test: "a_heavy_parcel_is_carried_level_by_fingertips_that_carry_its_inertia",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "torsion-hold",
+        class: "Wrists spun as the squeeze dipped for a step",
+        mode: "velocity_limit",
+        cause: "The spin loop's rate term differences the observed turn, whose slope steps at each of the camera's 30 Hz samples: the \
+                torsional demand swung for a step or two and the squeeze, sized for it, dipped with it; the tool's torsional contact, \
+                carrying the wrist's holding torque, slipped and the light A7 sped past its datasheet limit within a control step \
+                (replay 570: the squeeze 289 → 205 → 297 N over three steps 0.4 s into a regrasp, arm 1's normal force 151 → 69 N, \
+                A7 0.4 → 2.5 rad/s; 18 of the 34 A7 stops in the carry and the regrasp followed such a dip)",
+        fix: "The squeeze is sized for the torsional demand held over 0.05 s as it falls (`force_closure.torsion_hold_time`, \
+                `grip::held_demand`): a rising demand passes at once, a falling one decays. All 2 000 `warehouse` parcels: 111 \
+                failures without, 103 with (A7 stops in the regrasp 17 to 6); 0.1 s gave 103 too; low-passing the spin loop's rate \
+                instead (0.03 s) 110 (the lag turned more parcels), and on top of the hold (0.015 s) 102 with 19 saved and 18 \
+                lost, no more than the churn of any change; `thesis` 3 failures either way",
+        ablation: "force_closure.torsion_hold_time = 0.0",
+        ablate: |p| p.force_closure.torsion_hold_time = 0.0,
+        test: "a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist",
     },
 ];
 

@@ -139,8 +139,8 @@ fn a_cell_stopped_at_a_velocity_limit_says_which_joint_in_its_table() {
 /// The default parcel through the nominal sensors (issue 13's target): the pose arrives at
 /// 30 Hz, 2 steps late, with 2 mm and 1° of noise. With the observer tuned for that sensor the
 /// parcel is placed; with the input taken as it is (the observer ideal), the spin and slip
-/// loops difference the held, late samples and the parcel slips out (30.6 mm; a wrist ran past
-/// its velocity limit first while a turn counted as slip).
+/// loops difference the held, late samples, the parcel slips and turns between the fingertips
+/// and a wrist spins past its velocity limit (arm 1's A7 at 2.85 rad/s in the carry).
 #[test]
 fn the_default_parcel_is_placed_through_the_nominal_sensors_with_the_observer_tuned() {
     let noisy = Scenario { sensors: SensorSpec::named(SensorNoise::Nominal, 1), ..Scenario::default() };
@@ -154,5 +154,5 @@ fn the_default_parcel_is_placed_through_the_nominal_sensors_with_the_observer_tu
     assert_eq!(s.belief.perception, SensorNoise::Nominal.perception());
 
     let untuned = run(&noisy, false).summary;
-    assert_eq!(untuned.failure.as_deref(), Some("slipped"), "{:?}", untuned.failure_detail);
+    assert_eq!(untuned.failure.as_deref(), Some("velocity_limit"), "{:?}", untuned.failure_detail);
 }

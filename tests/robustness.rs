@@ -238,12 +238,13 @@ fn heavy_parcels_turning_at_lift_off_are_carried_with_a_well_conditioned_wrist()
 /// samples correct it over `perception.turn_time_constant` = 0.2 s instead of the position's
 /// 0.06 s (6 stopped; 68 and 110 at 1.09× and 1.11× with the 0.06 s correction; 68 and 101
 /// since the carry starts with the regrasp's probe; 244 and 290 since the wrist's speed shield;
-/// 173 and 184, 2 of the 13 of the first 400 stopped so, now).
+/// 173 and 184, 2 of the 13 of the first 400 stopped so, until the torsion hold; 124 and 151,
+/// 2 of the 6 now).
 #[test]
 fn a_held_parcel_seen_through_a_noisy_camera_does_not_shake_the_wrists() {
     let mut envelope = Envelope::load("thesis").expect("built in");
     envelope.sensor_noise = parcel_lift::sensors::SensorNoise::Nominal;
-    for (index, mass) in [(173, 5.750), (184, 7.635)] {
+    for (index, mass) in [(124, 3.257), (151, 1.394)] {
         // The set-down saves some too: pinned without it.
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| {
             c.perception.turn_time_constant = c.perception.filter_time_constant;
@@ -414,14 +415,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 182, 238 and 155) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 182, 238 and 334) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(182, 6.827), (238, 6.559), (155, 11.120)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(182, 6.827), (238, 6.559), (334, 10.832)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -436,12 +437,13 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 
 /// The `fastest` moves' acceleration, measured rather than explained (docs/campaign.md): with
 /// every move but the carry at the whole acceleration bounds, the regrasps of 11.3 kg (21) and
-/// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed (pinned now on 262, 5.0 kg, and
-/// 377, 1.7 kg); at 60 % of them (`limits.fastest_acceleration_fraction`) both are placed.
+/// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed (262, 5.0 kg, and 377, 1.7 kg,
+/// until the torsion hold; pinned now on 40, 9.0 kg, and 217, 10.4 kg, whose A7 passes it in the
+/// carry); at 60 % of them (`limits.fastest_acceleration_fraction`) both are placed.
 #[test]
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
-    let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(262, 4.994), (377, 1.664)], |p| p.limits.fastest_acceleration_fraction = 1.0, a7_in_the_regrasp);
+    let by_a7 = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7");
+    warehouse_saved(&[(40, 8.984), (217, 10.446)], |p| p.limits.fastest_acceleration_fraction = 1.0, by_a7);
 }
 
 /// The regrasp's window is the lift-off's. It counted the carry's lift of the moment, so a
@@ -495,11 +497,12 @@ fn a_long_parcel_picked_off_to_one_side_is_carried_centred_first() {
 /// give way across the push by different amounts as the carry brakes a heavy parcel, and a
 /// regrasp's set-down may turn it (episode 1676, 8.8 kg: −0.3° to −4.5° in the regrasp, −12° at
 /// the carry's end). The line between the fingertips' targets now turns about the vertical
-/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 236 (8.9 kg) and 267
-/// (11.8 kg) end turned without it (53 did until the payload's vertical inertia).
+/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 236 (8.9 kg) and 243
+/// (5.5 kg) end turned without it (53 did until the payload's vertical inertia, 267 until the
+/// torsion hold).
 #[test]
 fn a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips() {
-    warehouse_saved(&[(236, 8.942), (267, 11.769)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
+    warehouse_saved(&[(236, 8.942), (243, 5.499)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
 }
 
 
@@ -513,4 +516,16 @@ fn a_heavy_parcel_is_carried_level_by_fingertips_that_carry_its_inertia() {
     let ablate = |p: &mut controller_fmu::control::Params| p.estimator.vertical_payload_inertia = false;
     warehouse_saved(&[(1342, 11.538)], ablate, |s| missed_by(s, 0, 0.015));
     warehouse_saved(&[(1186, 10.110)], ablate, |s| missed_by(s, 0, -0.015));
+}
+
+/// The spin loop's rate term differences the observed turn, whose slope steps at each camera
+/// sample; the squeeze, sized for the torsional demand, dipped with it for a step and the tool's
+/// torsional contact slipped, spinning the light A7 past its datasheet speed. With the squeeze
+/// sized for the demand held over `force_closure.torsion_hold_time` both are placed; without it
+/// both stop at A7 in their regrasp (570, 10.9 kg: the squeeze 289 → 205 → 297 N, A7
+/// 0.4 → 2.5 rad/s).
+#[test]
+fn a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist() {
+    let stopped_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint.ends_with("A7"));
+    warehouse_saved(&[(570, 10.934), (1275, 6.060)], |p| p.force_closure.torsion_hold_time = 0.0, stopped_in_the_regrasp);
 }

@@ -263,6 +263,7 @@ pub static PORTS: &[Port] = &[
     real!(param "force_closure.slip_onset", SCALAR, Some("m"), "Slip between the fingertips since lift-off beyond which the parcel counts as sliding", |d, _| d.params.force_closure.slip_onset),
     real!(param "force_closure.slip_speed", SCALAR, Some("m/s"), "Slip speed above which the parcel counts as sliding", |d, _| d.params.force_closure.slip_speed),
     real!(param "force_closure.slip_time", SCALAR, Some("s"), "Time constant of the squeeze's growth toward safety times itself while the parcel slides", |d, _| d.params.force_closure.slip_time),
+    real!(param "force_closure.torsion_hold_time", SCALAR, Some("s"), "Time constant over which the squeeze keeps the spin loop's torsional demand as it falls (0: this step's demand alone)", |d, _| d.params.force_closure.torsion_hold_time),
     boolean!(param "force_closure.release_x_loop", SCALAR, "Run the x position loop (eq. 3.6) on through the release toward the place, faded with the squeeze", |d, _| d.params.force_closure.release_x_loop),
     enum_param!("squeeze_mass", "Mass in the squeeze law: 0 fixed (squeeze_mass_kg), 1 estimate_plus_margin (the estimate times 1 + squeeze_margin once trusted)",
         |d| d.params.squeeze_mass, [SqueezeMass::Fixed, SqueezeMass::EstimatePlusMargin]),

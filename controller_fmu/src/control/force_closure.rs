@@ -79,6 +79,9 @@ pub struct ForceClosureParams {
     /// Run the x loop (eq. 3.6) on through the release toward the place, faded with the
     /// squeeze.
     pub release_x_loop: bool,
+    /// Time constant over which the squeeze keeps the spin loop's torsional demand as it falls
+    /// (s), see [`held_demand`](super::grip::held_demand); 0: this step's demand alone.
+    pub torsion_hold_time: f64,
 }
 
 impl Default for ForceClosureParams {
@@ -99,6 +102,7 @@ impl Default for ForceClosureParams {
             slip_speed: 0.03,
             slip_time: 0.02,
             release_x_loop: true,
+            torsion_hold_time: 0.05,
         }
     }
 }

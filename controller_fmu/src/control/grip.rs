@@ -20,8 +20,9 @@ pub struct GripState {
     pub last_spin: f64,
     /// ∫ turn dt (rad·s).
     pub integral: f64,
-    /// The moment the spin loop asks of the two contacts to hold the parcel (N·m), before the bound
-    /// of what they hold at their present normal forces; it sets the torsional squeeze.
+    /// The magnitude of the moment the spin loop asks of the two contacts to hold the parcel
+    /// (N·m), before the bound of what they hold at their present normal forces, held over
+    /// `force_closure.torsion_hold_time` ([`held_demand`]); it sets the torsional squeeze.
     pub moment_demand: f64,
     /// The moment both fingertips were asked to exert, within that bound (N·m, about the grasp
     /// axis).
@@ -61,6 +62,17 @@ pub const SET_DOWN_TILT_TOLERANCE: f64 = 0.002;
 pub const SET_DOWN_CLEARANCE: f64 = 0.005;
 /// Time constant with which the raise follows the parcel's turn (s).
 pub const SET_DOWN_RAISE_TIME: f64 = 0.1;
+
+/// The torsional demand the squeeze is sized for (N·m): this step's `demand` in magnitude, or
+/// the last one's decayed with time constant `torsion_hold_time` if that is larger. The spin
+/// loop's rate term differences the observed turn, whose slope steps at every camera sample:
+/// the demand swings for a step or two, and a squeeze that dipped with it let a tool's torsional
+/// contact slip and spin its A7 past the speed limit (`warehouse` episode 570 at seed 1: the
+/// squeeze 289 → 205 → 297 N in three steps, A7 0.4 → 2.5 rad/s).
+pub fn held_demand(p: &ForceClosureParams, last: f64, demand: f64, h: f64) -> f64 {
+    let decay = if p.torsion_hold_time > 0.0 { (-h / p.torsion_hold_time).exp() } else { 0.0 };
+    demand.abs().max(last * decay)
+}
 
 /// What the grip loops need to know of the parcel they hold.
 #[derive(Clone, Copy, Debug)]
@@ -108,8 +120,9 @@ impl GripState {
         let integral = if demand.abs() <= capacity { integral } else { self.integral };
         // A parcel sliding between the fingertips needs more squeeze than it has.
         let slip_rate = (slip - self.last_slip) / h;
-        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, demand)), is_sliding(fc, slip, slip_rate), h);
-        *self = Self { last_spin: spin, integral, moment_demand: demand, moment, last_slip: slip, slip_force, ..*self };
+        let sized = held_demand(fc, self.moment_demand, demand, h);
+        let slip_force = slip_internal_force(fc, self.slip_force, f_eq34.max(torsional_internal_force(fc, sized)), is_sliding(fc, slip, slip_rate), h);
+        *self = Self { last_spin: spin, integral, moment_demand: sized, moment, last_slip: slip, slip_force, ..*self };
         self.level(held, inputs, spin, h);
         moment
     }
@@ -285,6 +298,27 @@ mod tests {
         assert!((grip.grasp_turn + (yawed - on_floor) * h).abs() < 1e-15, "off: the line keeps its turn");
     }
 
+    /// The squeeze's torsional demand follows a rising demand at once and a falling one with
+    /// time constant `torsion_hold_time`; at 0 it is this step's alone. A demand that swings to
+    /// half for one step keeps 92 % of the squeeze's.
+    #[test]
+    fn the_squeeze_keeps_a_falling_torsional_demand() {
+        let fc = ForceClosureParams::default();
+        let h = 1.0 / 240.0;
+        assert_eq!(fc.torsion_hold_time, 0.05);
+        assert_eq!(held_demand(&fc, 2.0, -3.0, h), 3.0, "rises at once, either sign");
+        let kept = held_demand(&fc, 4.0, 2.0, h);
+        assert!((kept - 4.0 * (-h / 0.05_f64).exp()).abs() < 1e-15 && kept > 0.92 * 4.0, "{kept}");
+        // Held long enough, it decays to the demand.
+        let mut d = 4.0;
+        for _ in 0..240 {
+            d = held_demand(&fc, d, 2.0, h);
+        }
+        assert_eq!(d, 2.0);
+        let off = ForceClosureParams { torsion_hold_time: 0.0, ..fc };
+        assert_eq!(held_demand(&off, 4.0, -2.0, h), 2.0);
+    }
+
     /// A parcel turned by 0.1 rad and sliding down 1 cm between two fingertips pushing 100 N
     /// each: the spin loop asks a restoring (negative) moment, capped at μ_t·200 N = 4 N·m, and
     /// keeps its integral while capped; the slip loop raises the squeeze floor above eq. 3.4's.
@@ -307,7 +341,7 @@ mod tests {
         assert_eq!(grip.integral, 0.0, "no wind-up while capped");
         let turn = spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1));
         let demand = spin_holding_moment(&fc, 8.0, &size, turn, turn / h, turn * h);
-        assert!(demand < moment && grip.moment_demand == demand, "the squeeze is sized for the whole demand: {} vs {demand}", grip.moment_demand);
+        assert!(demand < moment && grip.moment_demand == -demand, "the squeeze is sized for the whole demand: {} vs {demand}", grip.moment_demand);
         assert!(grip.slip_force > 150.0, "sliding at 2.4 m/s raises the squeeze: {}", grip.slip_force);
         assert_eq!((grip.last_spin, grip.last_slip), (spin_about_x(&[1.0, 0.0, 0.0, 0.0], &about_x(0.1)), slip));
         // The wrists' target turns against the turn, at `wrist_level_rate`: ψ = −k θ h.

@@ -161,6 +161,7 @@ impl Params {
             ("force_closure.slip_onset", &[fc.slip_onset], Bound::NonNegative),
             ("force_closure.slip_speed", &[fc.slip_speed], Bound::NonNegative),
             ("force_closure.slip_time", &[fc.slip_time], Bound::Positive),
+            ("force_closure.torsion_hold_time", &[fc.torsion_hold_time], Bound::NonNegative),
             ("squeeze_mass_kg", &[self.squeeze_mass_kg], Bound::Positive),
             ("squeeze_margin", &[self.squeeze_margin], Bound::NonNegative),
             ("hybrid.kp", &h.kp, Bound::NonNegative),
