@@ -895,19 +895,6 @@ pub fn write_report(dir: &Path, rows: &[Row], s: &CampaignSummary, envelope: &En
     fs::write(dir.join("report.md"), md).with_context(|| format!("cannot write {}", dir.join("report.md").display()))
 }
 
-/// How far the centre of a box of `size` turned by the unit quaternion `quat` (`[w, x, y, z]`)
-/// moves in the floor plane (world x, y; m) when its lowest corner meets the floor and it
-/// settles flat on its bottom face by pivoting about that corner: the corner stays, and the
-/// centre ends above it less the corner's offset turned by the box's yaw alone.
-pub fn settling_shift(quat: &[f64; 4], size: &[f64; 3]) -> [f64; 2] {
-    let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(quat[0], quat[1], quat[2], quat[3])).to_rotation_matrix().into_inner();
-    // The lowest corner: each body coordinate against the sign of its row-z entry.
-    let corner = nalgebra::Vector3::from_fn(|k, _| -0.5 * size[k] * r[(2, k)].signum());
-    let turned = r * corner;
-    let (s, c) = r[(1, 0)].atan2(r[(0, 0)]).sin_cos();
-    [turned.x - (c * corner.x - s * corner.y), turned.y - (s * corner.x + c * corner.y)]
-}
-
 /// Where a parcel that missed its place went off, from the plant's truth: its error in the
 /// floor plane as the release began, its move over the release and after, and the move that
 /// settling flat about its lowest corner predicts from its pose when that corner first met the
@@ -936,6 +923,7 @@ const TOUCH_DOWN: f64 = 0.0005;
 /// `None` if it never reached the release.
 pub fn release_shift(samples: &[crate::master::Sample], size: &[f64; 3], place: &[f64; 2]) -> Option<ReleaseShift> {
     use controller_fmu::control::Phase;
+    use controller_fmu::control::grip::settling_shift;
     let start = samples.iter().position(|s| s.outputs.phase == Phase::Release)?;
     let xy = |s: &crate::master::Sample| [s.sensors.parcel_position[0], s.sensors.parcel_position[1]];
     let (first, last) = (xy(&samples[start]), xy(samples.last()?));
@@ -1043,31 +1031,6 @@ mod tests {
         assert!(release_shift(&samples[..1], &size, &[0.0, 0.4]).is_none(), "no release, no shift");
     }
 
-    #[test]
-    fn a_turned_box_settles_about_its_lowest_corner() {
-        let size = [0.2, 0.3, 0.4];
-        let about = |axis: [f64; 3], a: f64| [(a / 2.0).cos(), axis[0] * (a / 2.0).sin(), axis[1] * (a / 2.0).sin(), axis[2] * (a / 2.0).sin()];
-        for phi in [-0.1f64, 0.05] {
-            let [x, y] = settling_shift(&about([1.0, 0.0, 0.0], phi), &size);
-            let expected = 0.2 * phi.sin() + phi.signum() * 0.15 * (1.0 - phi.cos());
-            assert!(x.abs() < 1e-12 && (y - expected).abs() < 1e-12, "{x} {y} {expected}");
-        }
-        let theta = 0.08f64;
-        let [x, y] = settling_shift(&about([0.0, 1.0, 0.0], theta), &size);
-        assert!((x - (-0.2 * theta.sin() - 0.1 * (1.0 - theta.cos()))).abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
-        let [x, y] = settling_shift(&about([0.0, 0.0, 1.0], 0.15), &size);
-        assert!(x.abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
-        // A turn about x after a yaw settles across the yawed box.
-        let yawed = |q: [f64; 4]| {
-            let z = about([0.0, 0.0, 1.0], 0.3);
-            let [aw, ax, ay, az] = z;
-            let [bw, bx, by, bz] = q;
-            [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
-        };
-        let [x, y] = settling_shift(&yawed(about([1.0, 0.0, 0.0], 0.1)), &size);
-        let across = 0.2 * 0.1f64.sin() + 0.15 * (1.0 - 0.1f64.cos());
-        assert!((x + across * 0.3f64.sin()).abs() < 1e-12 && (y - across * 0.3f64.cos()).abs() < 1e-12, "{x} {y}");
-    }
     use crate::campaign::Outcome;
     use crate::criterion::Criterion;
 

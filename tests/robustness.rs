@@ -529,3 +529,18 @@ fn a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist() {
     let stopped_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint.ends_with("A7"));
     warehouse_saved(&[(570, 10.934), (1275, 6.060)], |p| p.force_closure.torsion_hold_time = 0.0, stopped_in_the_regrasp);
 }
+
+/// A parcel still turned as the release lets go lands on its low corner and tips flat about it,
+/// its centre moving by about half its height times the sine of the turn (docs/campaign.md,
+/// "Where the missed targets of `warehouse` went off"). With the carry ending off the place
+/// against that move (`schedule.set_down_settle`) both come to rest on it; without, 69
+/// (6.8 kg) settled 12.3 mm off along +y and 140 (4.0 kg) 10.1 mm along −x.
+#[test]
+fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
+    let envelope = Envelope::load("warehouse").expect("built in");
+    for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (140, 3.974, 0, -0.010)] {
+        let settle = |c: &mut controller_fmu::control::Params| c.schedule.set_down_settle = true;
+        let without = saved_by_the_fix(&envelope, index, mass, |sc| settle(&mut sc.controller), |c| c.schedule.set_down_settle = false);
+        assert!(missed_by(&without, k, bound), "episode {index} without the fix: {:?} {:?}", without.failure, without.placement.error_m);
+    }
+}

@@ -51,8 +51,12 @@ pub struct GripState {
     /// How far above its place the carry ends (m): a parcel that turned between the fingertips
     /// reaches below its level half-height, a heavy one hangs below its reference, and its low
     /// corner would meet the floor while the carry still moves it down and sideways; see
-    /// [`GripState::raise_for_set_down`].
+    /// [`GripState::aim_set_down`].
     pub set_down_raise: f64,
+    /// Where in the floor plane the carry's end puts the parcel off its place (m, world x, y):
+    /// against the move a turned parcel makes as it settles flat about its low corner, see
+    /// [`GripState::aim_set_down`].
+    pub set_down_shift: [f64; 2],
 }
 
 /// A turned parcel's low corner below its level bottom that the set-down ignores (m): about 1°
@@ -143,20 +147,26 @@ impl GripState {
 }
 
 impl GripState {
-    /// Follow the raise of the carry's end that keeps the low corner of the believed box `size`,
-    /// turned by `quat` (`[w, x, y, z]`) and hanging `sag` (m) below its reference,
-    /// [`SET_DOWN_CLEARANCE`] above the floor.
-    pub fn raise_for_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, h: f64) {
+    /// Follow the end of the carry for the believed box `size`, turned by `quat` (`[w, x, y, z]`)
+    /// and hanging `sag` (m) below its reference: raised to keep its low corner
+    /// [`SET_DOWN_CLEARANCE`] above the floor, and, with `settle`, moved in the floor plane
+    /// against the [`settling_shift`] it makes when the release lets it tip flat about that
+    /// corner, so that it comes to rest on its place.
+    pub fn aim_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, settle: bool, h: f64) {
         let drop = corner_drop(quat, size) + sag.max(0.0);
         let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
+        let shift = if settle { settling_shift(quat, size) } else { [0.0; 2] };
+        for (aim, shift) in self.set_down_shift.iter_mut().zip(shift) {
+            *aim += (-shift - *aim) * follow;
+        }
     }
 
     /// Where the carry's end and the release put the parcel relative to the place (m): raised
-    /// for its low corner.
+    /// for its low corner and shifted for its settling.
     pub fn set_down_offset(&self) -> [f64; 3] {
-        [0.0, 0.0, self.set_down_raise]
+        [self.set_down_shift[0], self.set_down_shift[1], self.set_down_raise]
     }
 }
 
@@ -166,6 +176,19 @@ pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
     let [w, x, y, z] = *quat;
     let row_z = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
     0.5 * (row_z.iter().zip(size).map(|(r, s)| r.abs() * s).sum::<f64>() - size[2])
+}
+
+/// How far the centre of a box of `size` turned by the unit quaternion `quat` (`[w, x, y, z]`)
+/// moves in the floor plane (world x, y; m) when its lowest corner meets the floor and it
+/// settles flat on its bottom face by pivoting about that corner: the corner stays, and the
+/// centre ends above it less the corner's offset turned by the box's yaw alone.
+pub fn settling_shift(quat: &[f64; 4], size: &[f64; 3]) -> [f64; 2] {
+    let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(quat[0], quat[1], quat[2], quat[3])).to_rotation_matrix().into_inner();
+    // The lowest corner: each body coordinate against the sign of its row-z entry.
+    let corner = Vector3::from_fn(|k, _| -0.5 * size[k] * r[(2, k)].signum());
+    let turned = r * corner;
+    let (s, c) = r[(1, 0)].atan2(r[(0, 0)]).sin_cos();
+    [turned.x - (c * corner.x - s * corner.y), turned.y - (s * corner.x + c * corner.y)]
 }
 
 /// Parcel relative to the midpoint of the fingertips, across the grasp `axis` (horizontal) and
@@ -222,27 +245,72 @@ mod tests {
         assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
         let mut grip = GripState::default();
         for _ in 0..240 {
-            grip.raise_for_set_down(&[c, s, 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
+            grip.aim_set_down(&[c, s, 0.0, 0.0], &size, 0.0, false, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         // Within the sensor's tolerance of level the carry ends at the place.
         let tiny = 0.004f64;
         for _ in 0..240 {
-            grip.raise_for_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, 1.0 / 240.0);
+            grip.aim_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, false, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
         // A level parcel hanging 8 mm below its reference: the carry ends that much higher, and
         // one hanging above its reference is not lowered for it.
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, 1.0 / 240.0);
+            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, true, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (0.008 + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         for _ in 0..240 {
-            grip.raise_for_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, 1.0 / 240.0);
+            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, true, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
     }
 
+    /// A parcel turned 0.1 rad about the grasp axis: the carry ends off the place against the
+    /// move its settling makes, so that it comes to rest on the place; without `settle`, at it.
+    #[test]
+    fn a_turned_parcel_is_set_down_off_its_place_by_its_settling() {
+        let (size, quat) = ([0.2, 0.4, 0.3], about_x(0.1));
+        let settling = settling_shift(&quat, &size);
+        assert!(settling[0].abs() < 1e-12 && settling[1] > 0.01, "{settling:?}");
+        let mut grip = GripState::default();
+        for _ in 0..240 {
+            grip.aim_set_down(&quat, &size, 0.0, true, 1.0 / 240.0);
+        }
+        let [x, y, z] = grip.set_down_offset();
+        assert!((x + settling[0]).abs() < 1e-6 && (y + settling[1]).abs() < 1e-6, "{x} {y} {settling:?}");
+        assert!((z - grip.set_down_raise).abs() < 1e-15 && z > SET_DOWN_CLEARANCE);
+        for _ in 0..240 {
+            grip.aim_set_down(&quat, &size, 0.0, false, 1.0 / 240.0);
+        }
+        assert!(grip.set_down_shift.iter().all(|s| s.abs() < 1e-6), "{:?}", grip.set_down_shift);
+    }
+
+    #[test]
+    fn a_turned_box_settles_about_its_lowest_corner() {
+        let size = [0.2, 0.3, 0.4];
+        let about = |axis: [f64; 3], a: f64| [(a / 2.0).cos(), axis[0] * (a / 2.0).sin(), axis[1] * (a / 2.0).sin(), axis[2] * (a / 2.0).sin()];
+        for phi in [-0.1f64, 0.05] {
+            let [x, y] = settling_shift(&about([1.0, 0.0, 0.0], phi), &size);
+            let expected = 0.2 * phi.sin() + phi.signum() * 0.15 * (1.0 - phi.cos());
+            assert!(x.abs() < 1e-12 && (y - expected).abs() < 1e-12, "{x} {y} {expected}");
+        }
+        let theta = 0.08f64;
+        let [x, y] = settling_shift(&about([0.0, 1.0, 0.0], theta), &size);
+        assert!((x - (-0.2 * theta.sin() - 0.1 * (1.0 - theta.cos()))).abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
+        let [x, y] = settling_shift(&about([0.0, 0.0, 1.0], 0.15), &size);
+        assert!(x.abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
+        // A turn about x after a yaw settles across the yawed box.
+        let yawed = |q: [f64; 4]| {
+            let z = about([0.0, 0.0, 1.0], 0.3);
+            let [aw, ax, ay, az] = z;
+            let [bw, bx, by, bz] = q;
+            [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
+        };
+        let [x, y] = settling_shift(&yawed(about([1.0, 0.0, 0.0], 0.1)), &size);
+        let across = 0.2 * 0.1f64.sin() + 0.15 * (1.0 - 0.1f64.cos());
+        assert!((x + across * 0.3f64.sin()).abs() < 1e-12 && (y - across * 0.3f64.cos()).abs() < 1e-12, "{x} {y}");
+    }
     fn about_x(angle: f64) -> [f64; 4] {
         [(0.5 * angle).cos(), (0.5 * angle).sin(), 0.0, 0.0]
     }

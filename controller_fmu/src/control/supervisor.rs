@@ -41,6 +41,9 @@ pub struct Schedule {
     /// End the carry higher by how far the parcel hangs below its reference (a heavy parcel
     /// lags the lift by up to 2 cm), so that it too reaches the floor only in the set-down.
     pub set_down_sag: bool,
+    /// End the carry off the place by the move a turned parcel makes as the release lets it tip
+    /// flat about its low corner, so that it settles on the place (`grip::settling_shift`).
+    pub set_down_settle: bool,
     /// How many times a parcel that turns at lift-off is set down and grasped again, shifted
     /// across the grasp axis toward the side it turned down to (0: never).
     pub max_regrasps: u32,
@@ -80,6 +83,9 @@ impl Default for Schedule {
             retime_retreat: true,
             set_down_speed: 0.1,
             set_down_sag: true,
+            // All 2000 `warehouse` episodes at seed 1: 103 failures off, 86 on (missed targets 47
+            // to 32). Off until docs/campaign.md and its ablations are regenerated with it on.
+            set_down_settle: false,
             // All 2000 `warehouse` episodes at seed 1: 2 regrasps 316 failures, 3 286.
             max_regrasps: 3,
             // Four times the nominal camera's 1° noise. All 2000 `warehouse` episodes at seed 1:
