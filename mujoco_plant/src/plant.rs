@@ -118,6 +118,9 @@ pub struct MujocoPlant {
     xml_of_spec: bool,
     /// The fingertip–parcel normal forces of the last constraint solve (N), per arm.
     tip_force: [f64; N_ARMS],
+    /// The compiled model's timestep (s): the `fast` profile changes it while the arms move
+    /// free, and a reset to the same scene, which keeps the model, puts it back.
+    timestep: f64,
 }
 
 /// A saved plant state ([`MujocoPlant::snapshot`]): MuJoCo's full integration state
@@ -167,6 +170,7 @@ impl MujocoPlant {
     pub fn from_scene_xml(spec: &SceneSpec, xml: String) -> Result<Self, PlantError> {
         spec.validate()?;
         let (data, idx) = compile(&xml)?;
+        let timestep = data.model_opt().timestep;
         let mut plant = Self {
             spec: spec.clone(),
             scene_hash: hash_xml(&xml),
@@ -177,6 +181,7 @@ impl MujocoPlant {
             torques: TorqueLatch::default(),
             diverged: None,
             tip_force: [0.0; N_ARMS],
+            timestep,
         };
         plant.restart();
         Ok(plant)
@@ -390,6 +395,7 @@ impl MujocoPlant {
 
     /// Resets the data to the start keyframe and recomputes everything derived.
     fn restart(&mut self) {
+        self.data.model_opt_mut().timestep = self.timestep;
         self.data.reset_keyframe(0).expect("generated scene has a start keyframe");
         self.torques = TorqueLatch::default();
         self.diverged = None;
@@ -432,6 +438,7 @@ impl Plant for MujocoPlant {
                 let (data, idx) = compile(&xml)?;
                 self.data = data;
                 self.idx = idx;
+                self.timestep = self.data.model_opt().timestep;
                 self.scene_hash = hash_xml(&xml);
                 self.xml = xml;
             }

@@ -685,3 +685,22 @@ fn snapshot_restore_replays_exactly() {
     let mut other = MujocoPlant::new(&SceneSpec { parcel_mass: 2.0, ..SceneSpec::default() }).unwrap();
     assert!(other.restore(&snap).is_err());
 }
+
+/// A reset to the scene the plant already has keeps the model, and with it the `fast` profile's
+/// free-motion step: the reset puts the compiled timestep back, as a fresh plant has it.
+#[test]
+fn a_reset_to_the_same_scene_restores_the_compiled_timestep() {
+    let h = 1.0 / 240.0;
+    let spec = SceneSpec { physics: Physics::Fast, ..SceneSpec::default() };
+    let mut p = MujocoPlant::new(&spec).unwrap();
+    let compiled = p.model().opt().timestep;
+    for _ in 0..20 {
+        let hold = hold_torques(&p);
+        p.apply(&hold);
+        p.step(h).unwrap();
+    }
+    assert_eq!(p.model().opt().timestep, h, "the arms move free: one whole step");
+    p.reset(&spec).unwrap();
+    assert_eq!(p.model().opt().timestep, compiled);
+    assert!(compiled < h);
+}
