@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 23] = [
+pub const FIXES: [Fix; 24] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -824,6 +824,26 @@ pub const FIXES: [Fix; 23] = [
         ablation: "force_closure.torsion_hold_time = 0.0",
         ablate: |p| p.force_closure.torsion_hold_time = 0.0,
         test: "a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "set-down-settle",
+        class: "Turned parcels settling off the place",
+        mode: "missed_target",
+        cause: "A parcel still turned as the release lets go lands on its low corner and tips flat about it: its centre moves by about half its \
+                height times the sine of the turn, up to 12 mm for the tall `warehouse` boxes (replay 69: 12.3 mm off along +y after a 3° turn \
+                about the grasp axis; 140: 10.1 mm along −x), in the section \"Where the missed targets of `warehouse` went off\" the largest \
+                share of the misses",
+        fix: "The carry's end aims the parcel off its place against the move it makes as it settles about its lowest corner (`schedule.set_down_settle`, \
+                `grip::settling_shift`, followed over 0.1 s as the raise for the low corner is). All 2 000 `warehouse` parcels: 103 failures \
+                without, 86 with (missed targets 47 to 32); over the first 400, 9 saved and 5 lost, each of the lost just past 10 mm. The model \
+                is not the whole mechanism: a parcel whose corner meets the floor while the squeeze still holds it levels about the grasp line \
+                instead (replay 22: its centre moved 4.3 mm toward −y relative to the fingertips where the corner pivot predicts +5.9 mm), \
+                and the fingertips' own overshoot at the carry's end (5 mm on 22) is left to the release's lowering to take back; `thesis` \
+                3 failures either way, its placement at the 99th percentile 2.25 → 2.93 mm",
+        ablation: "schedule.set_down_settle = false",
+        ablate: |p| p.schedule.set_down_settle = false,
+        test: "a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place",
     },
 ];
 

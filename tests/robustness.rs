@@ -116,15 +116,18 @@ fn a_parcel_needing_more_squeeze_than_the_wrist_can_push_is_carried_inside_the_l
 /// `velocity_limit`). Now the target turns against the parcel's turn (`wrist_level_rate`).
 /// Since the set-down keeps a turned parcel's corner off the floor until the release lowers it
 /// slowly, the wrists no longer whip without the levelling. Pinned with the regrasps off (from a
-/// 4° turn they grasp the unlevelled parcel again nearer its CoM, 1.5 mm off against 0.6 mm): the
-/// unlevelled parcel lands 13.2 mm off (6.0 mm while the carry aimed a turned parcel short of the
-/// place, 12.1 mm before that aim), against 1.8 mm levelled, turned 0.12 rad against 0.05.
+/// 4° turn they grasp the unlevelled parcel again nearer its CoM, 1.5 mm off against 0.6 mm) and
+/// the set-down's aim against the settling off (with it the unlevelled parcel lands 3.2 mm off
+/// against 2.0 mm levelled): the unlevelled parcel lands 13.2 mm off (6.0 mm while the carry
+/// aimed a turned parcel short of the place, 12.1 mm before that aim), against 1.8 mm levelled,
+/// turned 0.12 rad against 0.05.
 #[test]
 fn a_parcel_turned_at_lift_off_is_levelled_by_the_wrists_and_placed_inside_the_limits() {
     let run = |rate: f64| {
         table_cell(7.0, [0.0, 0.075, 0.0], 2.0, |c| {
             c.force_closure.wrist_level_rate = rate;
             c.schedule.max_regrasps = 0;
+            c.schedule.set_down_settle = false;
         })
     };
     let s = run(5.0);
@@ -298,8 +301,9 @@ fn a_fastest_carry_keeps_a_margin_for_the_tracking() {
 /// A4 to 1.0005× (191, when the fix came) its datasheet speed on a plan at 95 %. Now the retreat
 /// is timed again at its start and lengthened where it must be (`schedule.retime_retreat`).
 /// Since the payload's vertical inertia no `thesis` episode of 2 000 (seed 1) passes the
-/// datasheet without it, but two still leave the plan's margin: 191 and 1167 reach 0.982 and
-/// 0.981 of it without the re-timing, 0.949 with it.
+/// datasheet without it, but two still leave the plan's margin: 191 and 1167 reach 0.966 and
+/// 0.979 of it without the re-timing (0.982 and 0.981 before the set-down aimed against the
+/// settling), under 0.955 with it.
 #[test]
 fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the_tool() {
     let envelope = Envelope::load("thesis").expect("built in");
@@ -311,18 +315,18 @@ fn a_retreat_near_the_wrist_singularity_is_timed_from_where_the_release_left_the
         assert!(with.success && with.max_velocity_ratio() < 0.955, "episode {index}: {:?}, {}", with.failure, with.max_velocity_ratio());
         sc.controller.schedule.retime_retreat = false;
         let without = run_scenario(&sc).expect("runs").summary;
-        assert!(without.max_velocity_ratio() > 0.975, "episode {index} as planned: {}", without.max_velocity_ratio());
+        assert!(without.max_velocity_ratio() > 0.96, "episode {index} as planned: {}", without.max_velocity_ratio());
     }
 }
 
 /// The carry's speed governor. The plan times the `fastest` carry for 70 % of the datasheet
 /// speeds along the joint path it sampled; the arms track a task-space reference that a settling,
 /// turning parcel and a levelled tool take off that path, and A4 of a `warehouse` carry ran past
-/// its limit by up to 5 % (then 44, 206, 248; pinned now on 46 and 17). The carry's clock now slows above 97 %
+/// its limit by up to 5 % (then 44, 206, 248; pinned now on 84 and 17). The carry's clock now slows above 97 %
 /// (`limits.carry_governor_onset`) and the phases after it start later.
 #[test]
 fn a_carry_whose_joints_outrun_the_plan_is_slowed_inside_the_limits() {
-    warehouse_saved(&[(46, 11.533), (17, 10.581)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
+    warehouse_saved(&[(84, 5.548), (17, 10.581)], |c| c.limits.carry_governor_onset = 1.0, |s| stopped_in_the_carry(s, &["A4", "A5"]));
 }
 
 /// The set-down of a turned parcel. A parcel that turned between the fingertips reaches below
@@ -372,11 +376,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 197). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 4). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(110, 2.489), (197, 11.491)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(110, 2.489), (4, 8.114)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -539,8 +543,7 @@ fn a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist() {
 fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
     let envelope = Envelope::load("warehouse").expect("built in");
     for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (140, 3.974, 0, -0.010)] {
-        let settle = |c: &mut controller_fmu::control::Params| c.schedule.set_down_settle = true;
-        let without = saved_by_the_fix(&envelope, index, mass, |sc| settle(&mut sc.controller), |c| c.schedule.set_down_settle = false);
+        let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_settle = false);
         assert!(missed_by(&without, k, bound), "episode {index} without the fix: {:?} {:?}", without.failure, without.placement.error_m);
     }
 }

@@ -181,9 +181,13 @@ pub fn corner_drop(quat: &[f64; 4], size: &[f64; 3]) -> f64 {
 /// How far the centre of a box of `size` turned by the unit quaternion `quat` (`[w, x, y, z]`)
 /// moves in the floor plane (world x, y; m) when its lowest corner meets the floor and it
 /// settles flat on its bottom face by pivoting about that corner: the corner stays, and the
-/// centre ends above it less the corner's offset turned by the box's yaw alone.
+/// centre ends above it less the corner's offset turned by the box's yaw alone. A box turned
+/// onto another face (its body z no longer the axis nearest the vertical) is left where it is.
 pub fn settling_shift(quat: &[f64; 4], size: &[f64; 3]) -> [f64; 2] {
     let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(quat[0], quat[1], quat[2], quat[3])).to_rotation_matrix().into_inner();
+    if r[(2, 2)].abs() < r[(2, 0)].abs().max(r[(2, 1)].abs()) {
+        return [0.0; 2];
+    }
     // The lowest corner: each body coordinate against the sign of its row-z entry.
     let corner = Vector3::from_fn(|k, _| -0.5 * size[k] * r[(2, k)].signum());
     let turned = r * corner;
@@ -300,6 +304,9 @@ mod tests {
         assert!((x - (-0.2 * theta.sin() - 0.1 * (1.0 - theta.cos()))).abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
         let [x, y] = settling_shift(&about([0.0, 0.0, 1.0], 0.15), &size);
         assert!(x.abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
+        // Turned onto its side: not aimed back onto its bottom (a shift of 0.2 m).
+        let [x, y] = settling_shift(&about([1.0, 0.0, 0.0], std::f64::consts::FRAC_PI_2 - 0.05), &size);
+        assert!(x == 0.0 && y == 0.0, "{x} {y}");
         // A turn about x after a yaw settles across the yawed box.
         let yawed = |q: [f64; 4]| {
             let z = about([0.0, 0.0, 1.0], 0.3);

@@ -84,8 +84,8 @@ impl Default for Schedule {
             set_down_speed: 0.1,
             set_down_sag: true,
             // All 2000 `warehouse` episodes at seed 1: 103 failures off, 86 on (missed targets 47
-            // to 32). Off until docs/campaign.md and its ablations are regenerated with it on.
-            set_down_settle: false,
+            // to 32); docs/campaign.md, fix "set-down-settle".
+            set_down_settle: true,
             // All 2000 `warehouse` episodes at seed 1: 2 regrasps 316 failures, 3 286.
             max_regrasps: 3,
             // Four times the nominal camera's 1° noise. All 2000 `warehouse` episodes at seed 1:
