@@ -835,12 +835,17 @@ pub const FIXES: [Fix; 24] = [
                 about the grasp axis; 140: 10.1 mm along −x), in the section \"Where the missed targets of `warehouse` went off\" the largest \
                 share of the misses",
         fix: "The carry's end aims the parcel off its place against the move it makes as it settles about its lowest corner (`schedule.set_down_settle`, \
-                `grip::settling_shift`, followed over 0.1 s as the raise for the low corner is). All 2 000 `warehouse` parcels: 103 failures \
-                without, 86 with (missed targets 47 to 32); over the first 400, 9 saved and 5 lost, each of the lost just past 10 mm. The model \
-                is not the whole mechanism: a parcel whose corner meets the floor while the squeeze still holds it levels about the grasp line \
-                instead (replay 22: its centre moved 4.3 mm toward −y relative to the fingertips where the corner pivot predicts +5.9 mm), \
-                and the fingertips' own overshoot at the carry's end (5 mm on 22) is left to the release's lowering to take back; `thesis` \
-                3 failures either way, its placement at the 99th percentile 2.25 → 2.93 mm",
+                `grip::settling_shift`), following the turn over 0.5 s (`schedule.set_down_settle_time`). All 2 000 `warehouse` parcels: 103 \
+                failures without, 85 with (missed targets 47 to 32). The follow reads the turn live through the carry: at the raise's 0.1 s \
+                it read a heavy parcel's pitch swinging at 2 Hz in the carry's descent, the push loop chased the aim and the swing grew \
+                (`thesis` 810: the aim along the push −5 to +19 mm, the pitch from ±2° to 8°, until the low corner struck the floor and A4 \
+                passed its limit; at 0.5 s it stays within ±3° and ends `turned` inside the limits). All 2 000 `warehouse` parcels at 0.1 s: \
+                86 failures, 13 saved and 12 lost by 0.5 s, the churn of a marginal 10 mm (episodes 0..400: 16 and 12); `thesis` 3 failures \
+                either way, 3 past a datasheet limit at 0.1 s and 2 at 0.5 s. The corner-pivot model is not the whole mechanism: a parcel \
+                whose corner meets the floor while the squeeze still holds it levels about the grasp line instead (replay 22: its centre \
+                moved 4.3 mm toward −y relative to the fingertips where the corner pivot predicts +5.9 mm), and the fingertips' own \
+                overshoot at the carry's end (5 mm on 22) is left to the release's lowering to take back. `thesis` placement at the 99th \
+                percentile 2.25 → 3.01 mm",
         ablation: "schedule.set_down_settle = false",
         ablate: |p| p.schedule.set_down_settle = false,
         test: "a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place",

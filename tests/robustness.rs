@@ -376,11 +376,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 4). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 197). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(110, 2.489), (4, 8.114)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(110, 2.489), (197, 11.491)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -546,4 +546,15 @@ fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_settle = false);
         assert!(missed_by(&without, k, bound), "episode {index} without the fix: {:?} {:?}", without.failure, without.placement.error_m);
     }
+}
+
+/// The aim against the settling follows the parcel's turn slowly. It reads the turn live through
+/// the carry, and a heavy parcel's pitch swings at about 2 Hz as the carry descends: at the
+/// raise's 0.1 s the aim along the push swung with it (thesis 810: from −5 to +19 mm), the push
+/// loop chased it and the swing grew (±2° to 8°) until the low corner struck the floor and A4
+/// passed its limit. At 0.5 s (`schedule.set_down_settle_time`) both are placed; at 0.1 s 197
+/// (11.5 kg) and 362 (11.2 kg) missed by 10.3 and 10.3 mm.
+#[test]
+fn an_aim_against_the_settling_follows_the_turn_too_slowly_to_be_chased() {
+    warehouse_saved(&[(197, 11.491), (362, 11.214)], |c| c.schedule.set_down_settle_time = 0.1, |s| s.failure.as_deref() == Some("missed_target"));
 }

@@ -310,7 +310,8 @@ impl Controller {
         let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, floor: plan.floor_orientation };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
-            s.grip.aim_set_down(&inputs.parcel_quat, &p.parcel_size, sag, p.schedule.set_down_settle, h);
+            let settle = p.schedule.set_down_settle.then_some(p.schedule.set_down_settle_time);
+            s.grip.aim_set_down(&inputs.parcel_quat, &p.parcel_size, sag, settle, h);
         }
         let spin_moment = if gripping {
             s.grip.update(&held, inputs, slip, f_eq34, h)

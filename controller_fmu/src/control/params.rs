@@ -193,6 +193,7 @@ impl Params {
             ("schedule.clearance", &[s.clearance], Bound::Positive),
             ("schedule.contact_gap", &[s.contact_gap], Bound::NonNegative),
             ("schedule.set_down_speed", &[s.set_down_speed], Bound::NonNegative),
+            ("schedule.set_down_settle_time", &[s.set_down_settle_time], Bound::Positive),
             ("schedule.max_regrasps", &[f64::from(s.max_regrasps)], Bound::AtMostThree),
             ("schedule.regrasp_turn", &[s.regrasp_turn], Bound::NonNegative),
             ("schedule.regrasp_window", &[s.regrasp_window], Bound::NonNegative),

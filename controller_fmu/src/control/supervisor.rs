@@ -44,6 +44,9 @@ pub struct Schedule {
     /// End the carry off the place by the move a turned parcel makes as the release lets it tip
     /// flat about its low corner, so that it settles on the place (`grip::settling_shift`).
     pub set_down_settle: bool,
+    /// Time constant with which that aim follows the parcel's turn (s): slow against a pitch
+    /// swinging at 2 Hz in the carry, which the push loop would otherwise chase.
+    pub set_down_settle_time: f64,
     /// How many times a parcel that turns at lift-off is set down and grasped again, shifted
     /// across the grasp axis toward the side it turned down to (0: never).
     pub max_regrasps: u32,
@@ -86,6 +89,9 @@ impl Default for Schedule {
             // All 2000 `warehouse` episodes at seed 1: 103 failures off, 86 on (missed targets 47
             // to 32); docs/campaign.md, fix "set-down-settle".
             set_down_settle: true,
+            // `warehouse` 0..400 at seed 1: 0.1 s (the raise's) 16 failures, 0.5 s 12 (35, 101,
+            // 197 and 362 saved, none lost); `thesis` 810 no longer past A4's limit.
+            set_down_settle_time: 0.5,
             // All 2000 `warehouse` episodes at seed 1: 2 regrasps 316 failures, 3 286.
             max_regrasps: 3,
             // Four times the nominal camera's 1° noise. All 2000 `warehouse` episodes at seed 1:
