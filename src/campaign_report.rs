@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 24] = [
+pub const FIXES: [Fix; 25] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -849,6 +849,27 @@ pub const FIXES: [Fix; 24] = [
         ablation: "schedule.set_down_settle = false",
         ablate: |p| p.schedule.set_down_settle = false,
         test: "a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place",
+    },
+    Fix {
+        envelope: "thesis",
+        slug: "level-speed",
+        class: "Wrists levelling a turned parcel near their singularity",
+        mode: "velocity_limit",
+        cause: "The wrists' levelling turns the tools about the grasp axis at `wrist_level_rate` times the parcel's turn, whatever the turn costs the \
+                joints; near the wrist's singularity (A6 near 0, A5 and A7 on one line) a turn across the two axes costs A5 and A7 about 1/sin A6 \
+                each, and they counter-rotated past their speed (replay 952: 7.7 kg, CoM 0.083 m off in −y, arm 2's A6 at 0.2 rad from the grasp \
+                on, A5 at 1.012× its datasheet speed in the regrasp; 1693: a 7.6 kg parcel swung 11° about the grasp axis by the carry's braking, \
+                arm 1's A6 down to 0.15 rad, A5 at 1.001× at the carry's end). With the levelling off (`wrist_level_rate = 0`) both are placed",
+        fix: "The turn's rate is bounded by what the joints give for it: no joint of either arm may take more than half its datasheet speed for the \
+                turn alone (`limits.level_speed_fraction` = 0.5, `chain::level_turn_rate_bound`, θ̇ = J_b⁻¹ [Rᵀ a; 0] per rad/s of turn). All 2 000 \
+                `thesis` parcels: 3 failures without (952 and 1693 past a datasheet limit, 810 `turned`), 1 with (810), every episode inside the \
+                limits (the fastest joint at 0.981 of its speed); at 0.3 the levelling left 1693 turned at the carry's end and it settled 13.5 mm \
+                off (2 failures), 0.4 gave 1, at 0.7 both stop again (replays: 1.001× and 1.208×). Both cases lie past the ablation's first \
+                episodes. All 2 000 `warehouse` parcels: 85 failures either way (at 0.3, 0.4 and 0.5; 14 episodes change at all, velocity stops \
+                39 to 36)",
+        ablation: "limits.level_speed_fraction = 0.0",
+        ablate: |p| p.limits.level_speed_fraction = 0.0,
+        test: "the_wrists_level_a_parcel_no_faster_than_their_joints_can_turn",
     },
 ];
 

@@ -408,13 +408,14 @@ fn an_episode_lengthened_by_its_set_down_is_run_to_its_end() {
 
 /// The regrasp. A heavy parcel with its CoM far off the grasp axis across it turns between the
 /// fingertips as the carry lifts it: torsional friction does not hold m g |dy| (episode 7:
-/// 5.8 kg; 14: 7.2 kg, 224 and 382 N of squeeze at the world's μ_t; pinned now on 14 and 15), and the turning parcel
+/// 5.8 kg; 14: 7.2 kg, 224 and 382 N of squeeze at the world's μ_t; pinned now on 14 and 44: with the levelling bounded, 15
+/// stops in the release instead), and the turning parcel
 /// spun a tool (A7 in the carry). The carry now starts with a slow probe lift; a parcel that
 /// turns in it is set down and grasped again shifted toward the side it turned down to
 /// (`schedule.max_regrasps`).
 #[test]
 fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() {
-    warehouse_saved(&[(14, 7.178), (15, 2.510)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(14, 7.178), (44, 3.933)], |c| c.schedule.max_regrasps = 0, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
@@ -557,4 +558,19 @@ fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
 #[test]
 fn an_aim_against_the_settling_follows_the_turn_too_slowly_to_be_chased() {
     warehouse_saved(&[(197, 11.491), (362, 11.214)], |c| c.schedule.set_down_settle_time = 0.1, |s| s.failure.as_deref() == Some("missed_target"));
+}
+
+/// Near the wrist's singularity (A6 near 0, A5 and A7 on one line) a turn of the tool across
+/// the two axes costs A5 and A7 about 1/sin A6 each. The wrists' levelling turned the tools at
+/// its own rate, `wrist_level_rate` times the parcel's turn, whatever that cost: 952 (7.7 kg,
+/// CoM 0.083 m off in −y, arm 2's A6 at 0.2 rad from the grasp on) turned 2° at lift-off, and
+/// A5 and A7 counter-rotated until A5 passed its datasheet speed in the regrasp (1.012×). Now
+/// the turn is bounded by what the joints give for it (`limits.level_speed_fraction` of any
+/// joint's speed, `chain::level_turn_rate_bound`): placed, every joint below 0.95.
+#[test]
+fn the_wrists_level_a_parcel_no_faster_than_their_joints_can_turn() {
+    let envelope = Envelope::load("thesis").expect("built in");
+    let without = saved_by_the_fix(&envelope, 952, 7.710, |_| {}, |c| c.limits.level_speed_fraction = 0.0);
+    let stop = without.velocity_stop.as_ref().expect("stopped without the bound");
+    assert_eq!((stop.arm, stop.joint.as_str(), stop.phase.as_str()), (2, "A5", "regrasp"), "{stop:?}");
 }

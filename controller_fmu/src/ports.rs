@@ -335,6 +335,7 @@ pub static PORTS: &[Port] = &[
     real!(param "limits.carry_governor_onset", SCALAR, None, "Fraction of the datasheet joint velocity above which the carry's clock slows (the speed governor); 1: off", |d, _| d.params.limits.carry_governor_onset),
     real!(param "limits.wrist_shield_onset", SCALAR, None, "Fraction of the datasheet joint velocity past which a wrist joint (A5-A7) is braked (the speed shield); 1: off", |d, _| d.params.limits.wrist_shield_onset),
     real!(param "limits.wrist_shield_gain", SCALAR, None, "The speed shield's brake as a multiple of the torque that takes a wrist joint's speed past the onset out in one control step on the arm's own inertia", |d, _| d.params.limits.wrist_shield_gain),
+    real!(param "limits.level_speed_fraction", SCALAR, None, "Fraction of the datasheet joint velocity the wrists' levelling turn about the grasp axis may take by itself from any joint of either arm (0: unbounded)", |d, _| d.params.limits.level_speed_fraction),
     real!(param "limits.acceleration", JOINTS, Some("rad/s2"), "Joint acceleration bound of the timed references", |d, k| d.params.limits.acceleration[k]),
     real!(param "limits.jerk", JOINTS, Some("rad/s3"), "Joint jerk bound of the joint-space move", |d, k| d.params.limits.jerk[k]),
     real!(param "limits.torque_fraction", SCALAR, None, "Fraction of the datasheet joint torque the timed references' inverse dynamics may use", |d, _| d.params.limits.torque_fraction),

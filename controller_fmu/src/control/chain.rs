@@ -3,13 +3,13 @@
 //! six with A3 held, or all seven with a posture task in the null space), or hold (gravity
 //! compensation and damping, after a failure).
 
-use nalgebra::{SMatrix, SVector, Vector6};
+use nalgebra::{SMatrix, SVector, Vector3, Vector6};
 
 use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_singular_value};
 use super::hybrid::{HybridError, HybridState, HybridTarget, HybridTorques, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::Params;
-use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS};
+use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS, se3};
 
 /// Index of A3.
 const A3: usize = 2;
@@ -71,6 +71,46 @@ pub fn wrist_speed_shield(limits: &crate::control::TimingLimits, velocity: &SVec
         }
     }
     tau
+}
+
+/// The joint speeds (rad/s, all seven; zero at the joints the chain leaves out) that turn the
+/// tool of `eval` at 1 rad/s about the world axis `axis` through the fingertip's centre, the
+/// body twist `V_b = [Rᵀ a; 0]`: `θ̇ = J_b⁻¹ V_b` on the locked-A3 chain, the least-norm
+/// `J_bᵀ (J_b J_bᵀ)⁻¹ V_b` on all seven. `None` at a singular chain.
+pub fn unit_turn_joint_speeds(chain: ChainMode, eval: &ArmEval, axis: &Vector3<f64>) -> Option<SVector<f64, 7>> {
+    let twist = se3::stack(&se3::rotation(&eval.pose).tr_mul(axis), &Vector3::zeros());
+    match chain {
+        ChainMode::LockedA3 => {
+            let jb = SMatrix::<f64, 6, 6>::from_fn(|r, c| eval.jacobian_body[(r, LOCKED_A3_DOFS[c])]);
+            Some(scatter(&jb.lu().solve(&twist)?, &LOCKED_A3_DOFS))
+        }
+        ChainMode::Full7 => {
+            let jb = &eval.jacobian_body;
+            Some(jb.tr_mul(&Cholesky::new(&(jb * jb.transpose()))?.solve(&twist)))
+        }
+    }
+}
+
+/// The fastest both tools may turn together about the grasp `axis` (rad/s) with no joint of
+/// either arm taking more than `fraction` of its datasheet speed `velocity` for the turn alone
+/// (eq. 3.26's J_b read backwards, [`unit_turn_joint_speeds`]). Near the wrist's singularity
+/// (A6 near 0, A5 and A7 on one line) a turn across the two axes costs A5 and A7 about 1/sin A6
+/// each: the wrists' levelling at its own rate drove them past their speed there (`thesis`
+/// episodes 952 and 1693 at seed 1). A singular chain gives 0; a `fraction` of 0, no bound.
+pub fn level_turn_rate_bound(chain: ChainMode, evals: [&ArmEval; 2], axis: &Vector3<f64>, velocity: &SVector<f64, 7>, fraction: f64) -> f64 {
+    if fraction <= 0.0 {
+        return f64::INFINITY;
+    }
+    let mut bound = f64::INFINITY;
+    for eval in evals {
+        let Some(per_turn) = unit_turn_joint_speeds(chain, eval, axis) else { return 0.0 };
+        for j in 0..7 {
+            if per_turn[j].abs() > 1e-12 {
+                bound = bound.min(fraction * velocity[j] / per_turn[j].abs());
+            }
+        }
+    }
+    bound
 }
 
 /// Gravity compensation and joint damping: what a failed episode holds the arms with.
@@ -187,6 +227,33 @@ mod tests {
         assert!((dqd[6] - limits.wrist_shield_gain * excess).abs() < 1e-9 * v[6], "{} {}", dqd[6], limits.wrist_shield_gain * excess);
         let off = crate::control::TimingLimits { wrist_shield_onset: 1.0, ..limits };
         assert_eq!(wrist_speed_shield(&off, &v, &e, h), SVector::<f64, 7>::zeros(), "1 switches it off");
+    }
+
+    /// The joint speeds of a unit turn turn the tool at 1 rad/s about the axis through the
+    /// fingertip (its velocity stays 0); at the bound the fastest joint runs at `fraction` of its
+    /// speed; toward A6 = 0 the bound falls about as sin A6; a fraction of 0 is no bound.
+    #[test]
+    fn the_levelling_turn_is_bounded_by_its_joint_speeds_and_falls_toward_the_wrist_singularity() {
+        let arm = Arm::<7>::iiwa14(ChainMode::Full7).unwrap();
+        let v = arm.limits().velocity;
+        let axis = Vector3::new(1.0, 0.0, 0.0);
+        let at = |a6: f64| eval_at([0.2, 0.7, 0.0, -1.3, 0.3, a6, 0.2], [0.0; 7]);
+        for chain in [ChainMode::LockedA3, ChainMode::Full7] {
+            let e = at(1.0);
+            let per_turn = unit_turn_joint_speeds(chain, &e, &axis).unwrap();
+            let twist = e.jacobian_body * per_turn;
+            let omega = se3::rotation(&e.pose) * twist.fixed_rows::<3>(0);
+            assert!((omega - axis).norm() < 1e-9 && twist.fixed_rows::<3>(3).norm() < 1e-9, "{chain:?}: {twist:?}");
+            let bound = level_turn_rate_bound(chain, [&e, &e], &axis, &v, 0.5);
+            let fastest = (0..7).map(|j| (per_turn[j] * bound).abs() / v[j]).fold(0.0, f64::max);
+            assert!((fastest - 0.5).abs() < 1e-12, "{chain:?}: {fastest}");
+        }
+        assert_eq!(unit_turn_joint_speeds(ChainMode::LockedA3, &at(1.0), &axis).unwrap()[2], 0.0, "A3 held");
+        let bound = |a6: f64| level_turn_rate_bound(ChainMode::LockedA3, [&at(a6), &at(a6)], &axis, &v, 0.5);
+        let (near, nearer) = (bound(0.2), bound(0.05));
+        // Measured 0.91, 0.29 and 0.090 rad/s: from A6 = 0.2 to 0.05 the bound falls by 0.31, sin A6 by 0.25.
+        assert!(near < 0.5 * bound(1.0) && nearer < 0.35 * near, "{near} {nearer} {}", bound(1.0));
+        assert_eq!(level_turn_rate_bound(ChainMode::LockedA3, [&at(0.05), &at(0.05)], &axis, &v, 0.0), f64::INFINITY);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::arm_eval::{ArmEval, Payload};
-use super::chain::{ArmTorques, hold_torques, task_space_torques, wrist_speed_shield};
+use super::chain::{ArmTorques, hold_torques, level_turn_rate_bound, task_space_torques, wrist_speed_shield};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
 use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
@@ -307,7 +307,8 @@ impl Controller {
         let gripping = holding || (phase == Phase::Regrasp && since < 0.5 * timeline.duration(phase));
         let last_spin_moment = s.grip.moment;
         let slip = if gripping { s.grip.slip(&inputs.parcel_position, &tips, &axis) } else { 0.0 };
-        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, floor: plan.floor_orientation };
+        let turn_rate_bound = if gripping { level_turn_rate_bound(p.chain, evals, &axis, &plan.models[0].limits().velocity, p.limits.level_speed_fraction) } else { f64::INFINITY };
+        let held = HeldParcel { params: &p.force_closure, mass, size: &p.parcel_size, axis, floor: plan.floor_orientation, turn_rate_bound };
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             let settle = p.schedule.set_down_settle.then_some(p.schedule.set_down_settle_time);

@@ -91,6 +91,9 @@ pub struct HeldParcel<'a> {
     /// The parcel's orientation on the floor, its perceived yaw at the start (unit quaternion
     /// `[w, x, y, z]` about world z), [`Plan::floor_orientation`](super::plan::Plan).
     pub floor: [f64; 4],
+    /// The fastest the wrists' levelling may turn the tools about the grasp axis (rad/s), from
+    /// what the joints give for it ([`level_turn_rate_bound`](super::chain::level_turn_rate_bound)).
+    pub turn_rate_bound: f64,
 }
 
 impl GripState {
@@ -138,7 +141,7 @@ impl GripState {
         let fc = held.params;
         // Part of the spin loop: off with it.
         let level_rate = if fc.spin_bandwidth > 0.0 { fc.wrist_level_rate } else { 0.0 };
-        self.wrist_turn -= level_rate * spin * h;
+        self.wrist_turn -= (level_rate * spin).clamp(-held.turn_rate_bound, held.turn_rate_bound) * h;
         let pitch = spin_about(&self.reference, &inputs.parcel_quat, &across(&held.axis));
         self.grasp_tilt -= fc.pitch_level_rate * pitch * h;
         let yaw = spin_about(&held.floor, &inputs.parcel_quat, &Vector3::z());
@@ -349,7 +352,7 @@ mod tests {
     fn a_pitched_parcel_tilts_the_grasp_line_against_its_pitch() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0] };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0], turn_rate_bound: f64::INFINITY };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -370,7 +373,7 @@ mod tests {
         let fc = ForceClosureParams { yaw_level_rate: 1.0, ..ForceClosureParams::default() };
         let size = [0.3; 3];
         let on_floor = 0.1f64;
-        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [(0.5 * on_floor).cos(), 0.0, 0.0, (0.5 * on_floor).sin()] };
+        let held = HeldParcel { params: &fc, mass: 7.0, size: &size, axis: Vector3::x(), floor: [(0.5 * on_floor).cos(), 0.0, 0.0, (0.5 * on_floor).sin()], turn_rate_bound: f64::INFINITY };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let yawed = 0.16f64;
         let inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [(0.5 * yawed).cos(), 0.0, 0.0, (0.5 * yawed).sin()], normal_force: [100.0; 2], ..Inputs::default() };
@@ -412,7 +415,7 @@ mod tests {
     fn a_turned_sliding_parcel_gets_a_capped_restoring_moment_and_more_squeeze() {
         let fc = ForceClosureParams::default();
         let size = [0.3; 3];
-        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0] };
+        let held = HeldParcel { params: &fc, mass: 8.0, size: &size, axis: Vector3::x(), floor: [1.0, 0.0, 0.0, 0.0], turn_rate_bound: f64::INFINITY };
         let tips = [Vector3::new(-0.19, -0.4, 0.15), Vector3::new(0.19, -0.4, 0.15)];
         let mut inputs = Inputs { parcel_position: [0.0, -0.4, 0.15], parcel_quat: [1.0, 0.0, 0.0, 0.0], normal_force: [100.0; 2], ..Inputs::default() };
         let mut grip = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
@@ -439,5 +442,10 @@ mod tests {
         inputs.parcel_quat = about_x(0.2);
         still.update(&HeldParcel { params: &off, ..held }, &inputs, slip, 150.0, h);
         assert_eq!(still.wrist_turn, 0.0);
+        // Bounded by what the joints give for it, the turn goes at the bound.
+        let mut bounded = GripState::at_lift_off(&inputs, &tips, &Vector3::x());
+        inputs.parcel_quat = about_x(-0.2);
+        bounded.update(&HeldParcel { turn_rate_bound: 0.05, ..held }, &inputs, slip, 150.0, h);
+        assert!((bounded.wrist_turn - 0.05 * h).abs() < 1e-15, "{}", bounded.wrist_turn);
     }
 }

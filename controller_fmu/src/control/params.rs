@@ -216,6 +216,7 @@ impl Params {
             ("limits.carry_governor_onset", &[self.limits.carry_governor_onset], Bound::UnitIntervalOpen),
             ("limits.wrist_shield_onset", &[self.limits.wrist_shield_onset], Bound::UnitIntervalOpen),
             ("limits.wrist_shield_gain", &[self.limits.wrist_shield_gain], Bound::Positive),
+            ("limits.level_speed_fraction", &[self.limits.level_speed_fraction], Bound::UnitInterval),
             ("limits.acceleration", &self.limits.acceleration, Bound::Positive),
             ("limits.jerk", &self.limits.jerk, Bound::Positive),
             ("limits.torque_fraction", &[self.limits.torque_fraction], Bound::UnitIntervalOpen),

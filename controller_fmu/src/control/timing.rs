@@ -78,6 +78,11 @@ pub struct TimingLimits {
     /// The shield's brake as a multiple of the torque that takes a joint's speed past the onset
     /// out in one control step on the arm's own inertia (> 0).
     pub wrist_shield_gain: f64,
+    /// Fraction of the datasheet joint velocity that the wrists' levelling turn about the grasp
+    /// axis ([`GripState::wrist_turn`](super::grip::GripState)) may take, by itself, from any
+    /// joint of either arm: the turn's rate is bounded by what the joints give for it
+    /// ([`level_turn_rate_bound`](super::chain::level_turn_rate_bound)); 0 leaves it unbounded.
+    pub level_speed_fraction: f64,
     /// Joint acceleration bounds A1…A7 (rad/s²).
     pub acceleration: [f64; 7],
     /// Joint jerk bounds A1…A7 of the joint-space move (rad/s³).
@@ -107,6 +112,7 @@ impl Default for TimingLimits {
             // 0.8 and gains 0.5, 1, 2, 4, 8: 126, 120, 116, 111, 113; 4 with 0.7 and 0.9: 118, 120.
             wrist_shield_onset: 0.8,
             wrist_shield_gain: 4.0,
+            level_speed_fraction: 0.5,
             acceleration: [8.0, 8.0, 10.0, 10.0, 12.0, 15.0, 15.0],
             jerk: [40.0, 40.0, 50.0, 50.0, 60.0, 75.0, 75.0],
             torque_fraction: 0.8,
