@@ -93,7 +93,7 @@ pub fn unit_turn_joint_speeds(chain: ChainMode, eval: &ArmEval, axis: &Vector3<f
 
 /// The fastest both tools may turn together about the grasp `axis` (rad/s) with no joint of
 /// either arm taking more than `fraction` of its datasheet speed `velocity` for the turn alone
-/// (eq. 3.26's J_b read backwards, [`unit_turn_joint_speeds`]). Near the wrist's singularity
+/// ([`unit_turn_joint_speeds`]: the J_b⁻¹ of eq. 3.21 on a twist). Near the wrist's singularity
 /// (A6 near 0, A5 and A7 on one line) a turn across the two axes costs A5 and A7 about 1/sin A6
 /// each: the wrists' levelling at its own rate drove them past their speed there (`thesis`
 /// episodes 952 and 1693 at seed 1). A singular chain gives 0; a `fraction` of 0, no bound.
