@@ -270,6 +270,115 @@ fn episodes_per_second(dir: &Path) -> Result<f64> {
     j["episodes_per_second"].as_f64().context("summary.json has no episodes_per_second")
 }
 
+/// A plant that adds the wall time of its steps and sensing to `time_s`.
+struct TimedPlant<'a> {
+    inner: &'a mut dyn Plant,
+    time_s: std::cell::Cell<f64>,
+}
+
+impl Plant for TimedPlant<'_> {
+    fn reset(&mut self, scene: &plant_api::SceneSpec) -> Result<(), plant_api::PlantError> {
+        self.inner.reset(scene)
+    }
+    fn set_arm_state(&mut self, arm: usize, q: &[f64; 7], qd: &[f64; 7]) {
+        self.inner.set_arm_state(arm, q, qd);
+    }
+    fn apply(&mut self, act: &Actuation) {
+        self.inner.apply(act);
+    }
+    fn step(&mut self, h: f64) -> Result<(), plant_api::PlantError> {
+        let t = Instant::now();
+        let r = self.inner.step(h);
+        self.time_s.set(self.time_s.get() + t.elapsed().as_secs_f64());
+        r
+    }
+    fn sense(&self) -> plant_api::Sensors {
+        let t = Instant::now();
+        let s = self.inner.sense();
+        self.time_s.set(self.time_s.get() + t.elapsed().as_secs_f64());
+        s
+    }
+}
+
+/// A controller backend that adds the wall time of its steps to `time_s`.
+struct TimedBackend {
+    inner: NativeBackend,
+    time_s: f64,
+}
+
+impl ControllerBackend for TimedBackend {
+    fn step(&mut self, inputs: &Inputs, h: f64, outputs: &mut Outputs) -> Result<()> {
+        let t = Instant::now();
+        let r = self.inner.step(inputs, h, outputs);
+        self.time_s += t.elapsed().as_secs_f64();
+        r
+    }
+    fn controller(&self) -> Option<&Controller> {
+        self.inner.controller()
+    }
+}
+
+/// Where a campaign episode's wall time goes, per episode (s): the plan (`Controller::new`),
+/// the scene (MJCF and compile), the physics (the plant's steps and sensing), the controller's
+/// steps, and the master's rest (sensor model, record, summary); a refused parcel counts
+/// with its plan alone.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpisodeParts {
+    pub plan: f64,
+    pub scene: f64,
+    pub physics: f64,
+    pub controller: f64,
+    pub rest: f64,
+    pub sim_time: f64,
+}
+
+impl EpisodeParts {
+    pub fn total(&self) -> f64 {
+        self.plan + self.scene + self.physics + self.controller + self.rest
+    }
+}
+
+/// [`EpisodeParts`] averaged over episodes `0..n` of the `thesis` envelope at seed 1 on
+/// `physics`, one after another in this process, as a campaign's job runs them.
+pub fn campaign_episode_parts(physics: Physics, n: u64) -> Result<EpisodeParts> {
+    let mut envelope = crate::envelope::Envelope::load("thesis")?;
+    envelope.set_physics(physics);
+    let mut sum = EpisodeParts::default();
+    let mut samples = Vec::new();
+    for i in 0..n {
+        let sc = envelope.scenario(&envelope.draw(1, i));
+        let t = Instant::now();
+        let controller = Controller::new(sc.controller);
+        let plan = t.elapsed().as_secs_f64();
+        sum.plan += plan;
+        // A refused parcel costs its campaign the plan alone.
+        let Ok(controller) = controller else { continue };
+        let t = Instant::now();
+        let mut plant = MujocoPlant::new(&sc.scene)?;
+        let scene = t.elapsed().as_secs_f64();
+        let mut timed = TimedPlant { inner: &mut plant, time_s: std::cell::Cell::new(0.0) };
+        let mut backend = TimedBackend { inner: NativeBackend(controller), time_s: 0.0 };
+        let t = Instant::now();
+        let summary = crate::master::run_episode_into(&mut timed, &mut backend, &sc, &mut samples)?;
+        let run = t.elapsed().as_secs_f64();
+        let physics = timed.time_s.get();
+        sum.scene += scene;
+        sum.physics += physics;
+        sum.controller += backend.time_s;
+        sum.rest += run - physics - backend.time_s;
+        sum.sim_time += summary.sim_time_s;
+    }
+    let k = n.max(1) as f64;
+    Ok(EpisodeParts {
+        plan: sum.plan / k,
+        scene: sum.scene / k,
+        physics: sum.physics / k,
+        controller: sum.controller / k,
+        rest: sum.rest / k,
+        sim_time: sum.sim_time / k,
+    })
+}
+
 /// Run the whole benchmark and return its report (Markdown).
 ///
 /// # Errors
@@ -391,6 +500,8 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
             _ => ray_note = "no Python environment with Ray (`.venv`): not measured".into(),
         }
     }
+    // Where a campaign episode's time goes, in this process, one job.
+    let parts = [campaign_episode_parts(profiles[0], n)?, campaign_episode_parts(profiles[1], n)?];
     // The fast profile against the accurate one on a campaign's draws.
     let physics_md = if opts.physics_episodes > 0 {
         let envelope = crate::envelope::Envelope::load("envelopes/thesis-limits-report.toml")?;
@@ -470,6 +581,13 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
         let _ = writeln!(md, "\nRay: {ray_note}.");
     }
     let _ = writeln!(md, "\nTarget (issue 16): ≥ 40 episodes/s on 2 jobs with `fast`.");
+    let _ = writeln!(md, "\nWhere an episode's time goes: the same {n} episodes one after another in the bench's process (one job), ms per episode; the physics is the plant's steps and sensing (MuJoCo), the rest the master's sensor model, record and summary.\n");
+    let _ = writeln!(md, "| profile | plan (`Controller::new`) | scene (MJCF, compile) | physics | controller steps | rest | whole episode | s simulated | 2 jobs at the physics alone (episodes/s) |");
+    let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    for (physics, p) in profiles.iter().zip(&parts) {
+        let ms = |x: f64| format!("{:.2} ({:.0} %)", 1e3 * x, 100.0 * x / p.total());
+        let _ = writeln!(md, "| {} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {:.1} |", physics.name(), ms(p.plan), ms(p.scene), ms(p.physics), ms(p.controller), ms(p.rest), 1e3 * p.total(), p.sim_time, 2.0 / p.physics);
+    }
 
     let _ = writeln!(md, "\n## The fast profile against the accurate one\n");
     let _ = writeln!(md, "The `thesis-limits-report` envelope (the thesis's ranges, velocity limits reported, not enforced): every episode runs to its end on both profiles, where on `thesis` a velocity stop would end some early (and both profiles would agree on those trivially).\n");
