@@ -336,8 +336,8 @@ pub fn sample_joint_path<const G: usize>(
                 full
             }
         };
-        let state = model.state(&q);
-        let kin = state.kinematics();
+        // The kinematics alone: the dynamics at the point come in the loop below, once q̈ is known.
+        let kin = model.kinematics(&q);
         point.q = q;
         point.dq = joint_rate(chain, kin.jacobian_body(), &twist).ok_or_else(singular)?;
         point.sigma_min = chain_sigma_min(chain, kin.jacobian_body());
