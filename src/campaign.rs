@@ -29,7 +29,7 @@ use crate::sensors::SensorNoise;
 use crate::error::InputError;
 use crate::fmu_backend::{ControllerKind, controller_backend};
 use crate::journal::Journal;
-use crate::master::{Episode, Sample, Summary, run_episode_into};
+use crate::master::{Episode, run_episode};
 use crate::plants::{PlantKind, new_plant};
 
 /// What an episode's outcome is made of.
@@ -107,7 +107,8 @@ impl Outcome {
         }
     }
 
-    fn of(s: &Summary, wall_time_s: f64) -> Outcome {
+    fn of(e: &Episode, wall_time_s: f64) -> Outcome {
+        let s = &e.summary;
         Outcome {
             success: s.success,
             failure: s.failure.clone(),
@@ -410,17 +411,9 @@ impl Runner {
     /// Run the episode of `draw`; the episode itself too when it ran (not refused). A panic in
     /// the plant or the controller is a failed row, not the end of the campaign.
     pub fn run(&self, envelope: &Envelope, draw: &Draw) -> (Outcome, Option<Episode>, Option<String>) {
-        let mut samples = Vec::new();
-        let (outcome, summary, why) = self.run_into(envelope, draw, &mut samples);
-        (outcome, summary.map(|summary| Episode { samples, summary }), why)
-    }
-
-    /// As [`run`](Self::run), the episode's record written into `samples` (a job's buffer,
-    /// reused from episode to episode) and its summary returned.
-    pub fn run_into(&self, envelope: &Envelope, draw: &Draw, samples: &mut Vec<Sample>) -> (Outcome, Option<Summary>, Option<String>) {
         let wall = Instant::now();
         let sc = envelope.scenario(draw);
-        let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> (Outcome, Option<Summary>, Option<String>) {
+        let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> (Outcome, Option<Episode>, Option<String>) {
             let refused = |what: &str, why: String| (Outcome::refused(what, sc.criterion, wall.elapsed().as_secs_f64()), None, Some(why));
             if let Err(e) = sc.scene.validate() {
                 return refused("invalid_scene", e.to_string());
@@ -437,8 +430,8 @@ impl Runner {
                 Ok(p) => p,
                 Err(e) => return refused("plant_error", e.to_string()),
             };
-            match run_episode_into(plant.as_mut(), backend.as_mut(), &sc, samples) {
-                Ok(s) => (Outcome::of(&s, wall.elapsed().as_secs_f64()), Some(s), None),
+            match run_episode(plant.as_mut(), backend.as_mut(), &sc) {
+                Ok(e) => (Outcome::of(&e, wall.elapsed().as_secs_f64()), Some(e), None),
                 Err(e) => refused("plant_error", format!("{e:#}")),
             }
         }));
@@ -608,12 +601,6 @@ fn journal_rows(lines: &[String], c: &Campaign) -> Result<BTreeMap<u64, Row>> {
     Ok(rows)
 }
 
-thread_local! {
-    /// A job's episode record, reused from episode to episode (rayon's `_init` adaptors would
-    /// make one per episode here, each item being its own task).
-    static SAMPLES: std::cell::RefCell<Vec<Sample>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
 /// Run (or resume) a campaign into `c.out`: `journal.csv` as it goes, then `episodes.csv`,
 /// `episodes.parquet`, `summary.json`, and for a whole campaign `report.md` with its figures.
 ///
@@ -648,7 +635,7 @@ pub fn run_campaign(c: &Campaign) -> Result<CampaignSummary> {
     let written: Result<()> = pool.install(|| {
         todo.par_iter().with_max_len(1).try_for_each(|&i| -> Result<()> {
             let draw = c.envelope.draw(c.seed, i);
-            let (outcome, _, _) = SAMPLES.with_borrow_mut(|samples| c.runner.run_into(&c.envelope, &draw, samples));
+            let (outcome, _, _) = c.runner.run(&c.envelope, &draw);
             let ok = outcome.success;
             journal.append(&Row { index: i, draw, outcome }.csv())?;
             let n = finished.fetch_add(1, Ordering::Relaxed) + 1;

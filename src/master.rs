@@ -315,19 +315,6 @@ pub const LATE_GRACE_S: f64 = 8.0;
 /// # Errors
 /// If the plant refuses the scene or a step, or the backend refuses a step.
 pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, scenario: &Scenario) -> Result<Episode> {
-    let mut samples = Vec::new();
-    let summary = run_episode_into(plant, backend, scenario, &mut samples)?;
-    Ok(Episode { samples, summary })
-}
-
-/// As [`run_episode`], its record written into `samples` (cleared first): a campaign's job
-/// reuses one buffer, and its episodes then neither map nor fault in the record's megabytes
-/// afresh (a tenth of a `fast` episode's time went to that).
-///
-/// # Errors
-/// As [`run_episode`].
-pub fn run_episode_into(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, scenario: &Scenario, samples: &mut Vec<Sample>) -> Result<Summary> {
-    samples.clear();
     plant.reset(&scenario.scene).context("plant reset")?;
     // The wall time of the loop alone: the scene's compilation at reset is not stepping.
     let wall = Instant::now();
@@ -340,7 +327,7 @@ pub fn run_episode_into(plant: &mut dyn Plant, backend: &mut dyn ControllerBacke
     // The controller slows its carry near a joint's speed limit and lengthens its retreat if the
     // release left a tool where the planned one would break a limit: up to `LATE_GRACE_S` more.
     let late_steps = ((LATE_GRACE_S + scenario.controller.schedule.regrasp_allowance()) / h).ceil() as usize;
-    samples.reserve(steps + 1);
+    let mut samples = Vec::with_capacity(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
     let limits = velocity_limits();
@@ -362,7 +349,8 @@ pub fn run_episode_into(plant: &mut dyn Plant, backend: &mut dyn ControllerBacke
         plant.apply(&Actuation { tau: outputs.tau });
         plant.step(h).with_context(|| format!("plant step at t = {:.4} s", inputs.time))?;
     }
-    Ok(summarize(samples, scenario, planned.as_ref(), stop, wall.elapsed().as_secs_f64()))
+    let summary = summarize(&samples, scenario, planned.as_ref(), stop, wall.elapsed().as_secs_f64());
+    Ok(Episode { samples, summary })
 }
 
 /// The controller's inputs from the plant's sensors.
