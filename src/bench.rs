@@ -344,7 +344,6 @@ pub fn campaign_episode_parts(physics: Physics, n: u64) -> Result<EpisodeParts> 
     let mut envelope = crate::envelope::Envelope::load("thesis")?;
     envelope.set_physics(physics);
     let mut sum = EpisodeParts::default();
-    let mut samples = Vec::new();
     for i in 0..n {
         let sc = envelope.scenario(&envelope.draw(1, i));
         let t = Instant::now();
@@ -359,7 +358,7 @@ pub fn campaign_episode_parts(physics: Physics, n: u64) -> Result<EpisodeParts> 
         let mut timed = TimedPlant { inner: &mut plant, time_s: std::cell::Cell::new(0.0) };
         let mut backend = TimedBackend { inner: NativeBackend(controller), time_s: 0.0 };
         let t = Instant::now();
-        let summary = crate::master::run_episode_into(&mut timed, &mut backend, &sc, &mut samples)?;
+        let summary = run_episode(&mut timed, &mut backend, &sc)?.summary;
         let run = t.elapsed().as_secs_f64();
         let physics = timed.time_s.get();
         sum.scene += scene;
@@ -647,12 +646,16 @@ second factorisation of M) 687 M; no collisions on links 0–3, which no parcel 
 `warehouse` episodes ever touched (links 5–7 did) 661 M; the final position moved by under a
 micrometre. A sparse Jacobian (795 M) and the CG solver (836 M) cost more.
 
-The disagreements at seed 1 with these settings (1000 episodes): 653 and 676 end just over
-2 mm apart; 810 8.3 mm apart, missing the place by 17.8 / 24.5 mm on either profile (a parcel
-that settles after the release, as the missed targets of docs/campaign.md do); 952's mass
-estimates differ by 5.4 %: in its regrasp arm 2's wrist goes unstable on both profiles (A7 at
-159 / 144 rad/s near the wrist singularity, A6 at 0.12 rad, σ_min 0.05), after which the two
-are different episodes (on `thesis`, with the limits enforced, that is a velocity stop).
+The disagreements at seed 1, as replayed on 2026-12-25 (1000 episodes, both profiles): over
+the 1000 successes of both the fast parcel ends −0.04 mm from the accurate one along the carry (y) at the median, −0.17 / +0.05 mm at the 5th / 95th percentiles, but a tail
+of about ten ends 1.6–2.1 mm further along it. 653, 676 and 686 are that tail: in the carry's
+last descent the fast parcel hangs up to 5.5–6.5 mm higher, touches the floor up to 0.3 s later
+while still moving along y at about 10 mm/s, and ends 2.06–2.13 mm further (both within 3 mm of
+the place). 810 ends 19.3 mm apart along x, turned on both profiles: its parcel yaws and slides
+along the push in an oscillation that grows through the carry's descent (the one `thesis`
+failure of docs/campaign.md), and the release finds the two at different phases of it. 952's
+5.4 % mass difference (its wrist went unstable in the regrasp) is gone with the levelling
+bounded by the joints' speed.
 
 The plant's `mj_step1`/`mj_step2` split (no `mj_forward` per step) leaves the trajectory for a
 given torque sequence bit-identical to plain `mj_step` (tested); what changes is the sensed
