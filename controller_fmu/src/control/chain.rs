@@ -9,6 +9,7 @@ use super::arm_eval::{ArmEval, scatter, scatter_torques, sigma_min as smallest_s
 use super::hybrid::{HybridError, HybridState, HybridTarget, HybridTorques, hybrid_torques};
 use super::joint_space::{computed_torque, joint_reference};
 use super::params::Params;
+use super::timing::joint_rate;
 use crate::model::{ChainMode, Cholesky, FULL7_DOFS, LOCKED_A3_DOFS, se3};
 
 /// Index of A3.
@@ -78,17 +79,7 @@ pub fn wrist_speed_shield(limits: &crate::control::TimingLimits, velocity: &SVec
 /// body twist `V_b = [Rᵀ a; 0]`: `θ̇ = J_b⁻¹ V_b` on the locked-A3 chain, the least-norm
 /// `J_bᵀ (J_b J_bᵀ)⁻¹ V_b` on all seven. `None` at a singular chain.
 pub fn unit_turn_joint_speeds(chain: ChainMode, eval: &ArmEval, axis: &Vector3<f64>) -> Option<SVector<f64, 7>> {
-    let twist = se3::stack(&se3::rotation(&eval.pose).tr_mul(axis), &Vector3::zeros());
-    match chain {
-        ChainMode::LockedA3 => {
-            let jb = SMatrix::<f64, 6, 6>::from_fn(|r, c| eval.jacobian_body[(r, LOCKED_A3_DOFS[c])]);
-            Some(scatter(&jb.lu().solve(&twist)?, &LOCKED_A3_DOFS))
-        }
-        ChainMode::Full7 => {
-            let jb = &eval.jacobian_body;
-            Some(jb.tr_mul(&Cholesky::new(&(jb * jb.transpose()))?.solve(&twist)))
-        }
-    }
+    joint_rate(chain, &eval.jacobian_body, &se3::stack(&se3::rotation(&eval.pose).tr_mul(axis), &Vector3::zeros()))
 }
 
 /// The fastest both tools may turn together about the grasp `axis` (rad/s) with no joint of

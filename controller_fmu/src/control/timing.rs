@@ -270,7 +270,7 @@ impl FingertipPath for CarryPath<'_> {
 
 /// Joint velocity per unit path twist on the chain of `chain`: `J_b⁻¹ V'` (A3 held) or the
 /// minimum-norm `J_bᵀ (J_b J_bᵀ)⁻¹ V'` (all seven).
-fn joint_rate(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>, twist: &Vector6<f64>) -> Option<SVector<f64, 7>> {
+pub(super) fn joint_rate(chain: ChainMode, jacobian: &SMatrix<f64, 6, 7>, twist: &Vector6<f64>) -> Option<SVector<f64, 7>> {
     match chain {
         ChainMode::LockedA3 => {
             let q6 = locked_a3_columns(jacobian).lu().solve(twist)?;
