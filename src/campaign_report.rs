@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 25] = [
+pub const FIXES: [Fix; 26] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -870,6 +870,26 @@ pub const FIXES: [Fix; 25] = [
         ablation: "limits.level_speed_fraction = 0.0",
         ablate: |p| p.limits.level_speed_fraction = 0.0,
         test: "the_wrists_level_a_parcel_no_faster_than_their_joints_can_turn",
+    },
+    Fix {
+        envelope: "thesis",
+        slug: "set-down-level",
+        class: "Level parcels landing on the carry's last slope",
+        mode: "missed_target",
+        cause: "The carry's path comes down onto the place on a slope, and only a parcel whose low corner (turn and sag) dropped more than \
+                `grip::SET_DOWN_TILT_TOLERANCE` (2 mm) had its carry end raised for the set-down; a level one was carried onto the floor, met \
+                it wherever its sag put it on that slope and stopped there, short of the place along the carry. The landing moved with the sag, \
+                so small differences in slip moved it too: `thesis-limits-report` 653 (seed 1) was placed 2.9 mm off on `accurate` and 0.8 mm \
+                on `fast` (whose sag crossed the tolerance), 2.1 mm apart, and 653, 676 and 686 were the three disagreements beyond 2 mm of \
+                the fast profile that were not 810",
+        fix: "Every parcel's carry ends with its low corner `SET_DOWN_CLEARANCE` above the floor and the release's set-down lowers it \
+              vertically onto its place (`schedule.set_down_level`). All 2 000 `thesis` parcels: 1 failure either way (810), placement p90 \
+              1.66 → 1.47 mm, p99 3.03 → 2.93, largest 4.88 → 4.42; `physics-check` over 1 000: disagreements beyond 2 mm 4 → 1 (810). \
+              All 2 000 `warehouse` parcels: 85 failures either way (694, 872 and 1532 saved; 140 and 704 lost as `turned`, which land at \
+              another phase of the yaw–push oscillation of 810, and 1915 `missed_target`)",
+        ablation: "schedule.set_down_level = false",
+        ablate: |p| p.schedule.set_down_level = false,
+        test: "a_level_parcel_is_set_down_on_its_place_by_both_profiles",
     },
 ];
 

@@ -574,3 +574,31 @@ fn the_wrists_level_a_parcel_no_faster_than_their_joints_can_turn() {
     let stop = without.velocity_stop.as_ref().expect("stopped without the bound");
     assert_eq!((stop.arm, stop.joint.as_str(), stop.phase.as_str()), (2, "A5", "regrasp"), "{stop:?}");
 }
+
+/// The set-down of a level parcel. The carry's path comes down onto the place on a slope, and a
+/// parcel within the tilt tolerance was carried onto the floor: it met the floor wherever its
+/// sag (slip and lag, under 2 mm here) put it on that slope, short of the place along the
+/// carry, and the profiles' small differences in sag moved that landing (`thesis-limits-report`
+/// 653 at seed 1: placed 2.9 mm off on `accurate`, 0.8 mm on `fast`, 2.1 mm apart). Now every
+/// parcel's carry ends above the floor and the set-down lowers it vertically onto its place
+/// (`schedule.set_down_level`; measured 0.76 and 0.77 mm off).
+#[test]
+fn a_level_parcel_is_set_down_on_its_place_by_both_profiles() {
+    let envelope = Envelope::load("envelopes/thesis-limits-report.toml").expect("loads");
+    let draw = envelope.draw(1, 653);
+    assert!((draw.mass_kg - 4.131).abs() < 1e-3, "episode 653 draws {} kg", draw.mass_kg);
+    let placed = |physics: plant_api::Physics, level: bool| {
+        let mut sc = envelope.scenario(&draw);
+        sc.scene.physics = physics;
+        sc.controller.schedule.set_down_level = level;
+        let s = run_scenario(&sc).expect("runs").summary;
+        assert!(s.success, "{physics:?}, set_down_level {level}: {:?} {:?}", s.failure, s.failure_detail);
+        s.placement.error_m
+    };
+    let apart = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    let off = |e: [f64; 3]| e[0].hypot(e[1]);
+    let (a, f) = (placed(plant_api::Physics::Accurate, true), placed(plant_api::Physics::Fast, true));
+    assert!(off(a) < 1.5e-3 && off(f) < 1.5e-3 && apart(a, f) < 0.5e-3, "with the fix: {a:?} / {f:?}");
+    let (a, f) = (placed(plant_api::Physics::Accurate, false), placed(plant_api::Physics::Fast, false));
+    assert!(off(a) > 2.5e-3 && apart(a, f) > 2e-3, "without the fix: {a:?} / {f:?}");
+}

@@ -318,6 +318,7 @@ pub static PORTS: &[Port] = &[
     real!(param "schedule.probe_duration", SCALAR, Some("s"), "How long the probe's lift takes", |d, _| d.params.schedule.probe_duration),
     real!(param "schedule.probe_hold", SCALAR, Some("s"), "How long the probe holds the parcel up before the carry's path starts", |d, _| d.params.schedule.probe_hold),
     boolean!(param "schedule.set_down_sag", SCALAR, "End the carry higher by how far the parcel hangs below its reference, so that it reaches the floor only in the set-down", |d, _| d.params.schedule.set_down_sag),
+    boolean!(param "schedule.set_down_level", SCALAR, "Set down a level parcel too (the carry ends with every parcel's low corner above the floor); false: one within the tilt tolerance is carried onto the floor and lands where its sag meets the path's last slope", |d, _| d.params.schedule.set_down_level),
     boolean!(param "schedule.set_down_settle", SCALAR, "End the carry off the place by the move a turned parcel makes as it tips flat about its low corner, so that it settles on the place", |d, _| d.params.schedule.set_down_settle),
     real!(param "schedule.set_down_settle_time", SCALAR, Some("s"), "Time constant with which that aim follows the parcel's turn", |d, _| d.params.schedule.set_down_settle_time),
     real!(param "failure.max_slip", SCALAR, Some("m"), "Largest allowed slip of the parcel relative to the fingertips", |d, _| d.params.failure.max_slip),

@@ -17,7 +17,7 @@ use super::chain::{ArmTorques, hold_torques, level_turn_rate_bound, task_space_t
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
 use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
-use super::grip::{GripState, HeldParcel};
+use super::grip::{GripState, HeldParcel, SET_DOWN_TILT_TOLERANCE};
 use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
 use super::params::{ParamError, Params};
@@ -312,7 +312,8 @@ impl Controller {
         if holding && p.schedule.set_down_speed > 0.0 {
             let sag = if p.schedule.set_down_sag { reference.position[2] - inputs.parcel_position[2] } else { 0.0 };
             let settle = p.schedule.set_down_settle.then_some(p.schedule.set_down_settle_time);
-            s.grip.aim_set_down(&inputs.parcel_quat, &p.parcel_size, sag, settle, h);
+            let tolerance = if p.schedule.set_down_level { 0.0 } else { SET_DOWN_TILT_TOLERANCE };
+            s.grip.aim_set_down(&inputs.parcel_quat, &p.parcel_size, sag, tolerance, settle, h);
         }
         let spin_moment = if gripping {
             s.grip.update(&held, inputs, slip, f_eq34, h)

@@ -59,8 +59,9 @@ pub struct GripState {
     pub set_down_shift: [f64; 2],
 }
 
-/// A turned parcel's low corner below its level bottom that the set-down ignores (m): about 1°
-/// on a 0.3 m side, what the vision sensor's noise shows on a level parcel.
+/// A turned parcel's low corner below its level bottom that the set-down ignores without
+/// `schedule.set_down_level` (m): about 1° on a 0.3 m side, what the vision sensor's noise
+/// shows on a level parcel.
 pub const SET_DOWN_TILT_TOLERANCE: f64 = 0.002;
 /// How far above the floor the carry leaves a turned parcel's low corner (m).
 pub const SET_DOWN_CLEARANCE: f64 = 0.005;
@@ -152,12 +153,14 @@ impl GripState {
 impl GripState {
     /// Follow the end of the carry for the believed box `size`, turned by `quat` (`[w, x, y, z]`)
     /// and hanging `sag` (m) below its reference: raised to keep its low corner
-    /// [`SET_DOWN_CLEARANCE`] above the floor, and, with `settle` (the time constant of its
-    /// follow, s), moved in the floor plane against the [`settling_shift`] it makes when the
-    /// release lets it tip flat about that corner, so that it comes to rest on its place.
-    pub fn aim_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, settle: Option<f64>, h: f64) {
+    /// [`SET_DOWN_CLEARANCE`] above the floor (unless it drops no more than `tolerance` below
+    /// its level bottom: then the carry ends at the place), and, with `settle` (the time
+    /// constant of its follow, s), moved in the floor plane against the [`settling_shift`] it
+    /// makes when the release lets it tip flat about that corner, so that it comes to rest on
+    /// its place.
+    pub fn aim_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, tolerance: f64, settle: Option<f64>, h: f64) {
         let drop = corner_drop(quat, size) + sag.max(0.0);
-        let target = if drop > SET_DOWN_TILT_TOLERANCE { drop + SET_DOWN_CLEARANCE } else { 0.0 };
+        let target = if drop > tolerance { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
         let shift = if settle.is_some() { settling_shift(quat, size) } else { [0.0; 2] };
@@ -253,23 +256,23 @@ mod tests {
         assert!(corner_drop(&[0.2f64.cos(), 0.0, 0.0, 0.2f64.sin()], &size).abs() < 1e-12);
         let mut grip = GripState::default();
         for _ in 0..240 {
-            grip.aim_set_down(&[c, s, 0.0, 0.0], &size, 0.0, None, 1.0 / 240.0);
+            grip.aim_set_down(&[c, s, 0.0, 0.0], &size, 0.0, SET_DOWN_TILT_TOLERANCE, None, 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (drop + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         // Within the sensor's tolerance of level the carry ends at the place.
         let tiny = 0.004f64;
         for _ in 0..240 {
-            grip.aim_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, None, 1.0 / 240.0);
+            grip.aim_set_down(&[(tiny / 2.0).cos(), (tiny / 2.0).sin(), 0.0, 0.0], &size, 0.0, SET_DOWN_TILT_TOLERANCE, None, 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
         // A level parcel hanging 8 mm below its reference: the carry ends that much higher, and
         // one hanging above its reference is not lowered for it.
         for _ in 0..240 {
-            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, Some(0.5), 1.0 / 240.0);
+            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.008, SET_DOWN_TILT_TOLERANCE, Some(0.5), 1.0 / 240.0);
         }
         assert!((grip.set_down_raise - (0.008 + SET_DOWN_CLEARANCE)).abs() < 1e-6, "{}", grip.set_down_raise);
         for _ in 0..240 {
-            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, Some(0.5), 1.0 / 240.0);
+            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, SET_DOWN_TILT_TOLERANCE, Some(0.5), 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
     }
@@ -286,20 +289,20 @@ mod tests {
         // Slower than the raise: after one time constant about 63 % of the way, after ten there.
         let steps = |t: f64| (t * 240.0).round() as usize;
         for _ in 0..steps(settle_time) {
-            grip.aim_set_down(&quat, &size, 0.0, Some(settle_time), 1.0 / 240.0);
+            grip.aim_set_down(&quat, &size, 0.0, SET_DOWN_TILT_TOLERANCE, Some(settle_time), 1.0 / 240.0);
         }
         let part = -grip.set_down_shift[1] / settling[1];
         assert!((part - (1.0 - (-1.0f64).exp())).abs() < 0.01, "{part}");
         // The raise, five of its time constants in, is there to 1 %.
         assert!(grip.set_down_raise > 0.99 * (corner_drop(&quat, &size) + SET_DOWN_CLEARANCE), "{}", grip.set_down_raise);
         for _ in 0..steps(9.0 * settle_time) {
-            grip.aim_set_down(&quat, &size, 0.0, Some(settle_time), 1.0 / 240.0);
+            grip.aim_set_down(&quat, &size, 0.0, SET_DOWN_TILT_TOLERANCE, Some(settle_time), 1.0 / 240.0);
         }
         let [x, y, z] = grip.set_down_offset();
         assert!((x + settling[0]).abs() < 1e-6 && (y + settling[1]).abs() < 1e-6, "{x} {y} {settling:?}");
         assert!((z - grip.set_down_raise).abs() < 1e-15 && z > SET_DOWN_CLEARANCE);
         for _ in 0..steps(10.0 * settle_time) {
-            grip.aim_set_down(&quat, &size, 0.0, None, 1.0 / 240.0);
+            grip.aim_set_down(&quat, &size, 0.0, SET_DOWN_TILT_TOLERANCE, None, 1.0 / 240.0);
         }
         assert!(grip.set_down_shift.iter().all(|s| s.abs() < 1e-6), "{:?}", grip.set_down_shift);
     }

@@ -41,6 +41,11 @@ pub struct Schedule {
     /// End the carry higher by how far the parcel hangs below its reference (a heavy parcel
     /// lags the lift by up to 2 cm), so that it too reaches the floor only in the set-down.
     pub set_down_sag: bool,
+    /// Set down a level parcel too: the carry ends with every parcel's low corner above the
+    /// floor. Without it a parcel whose corner drop and sag stay within
+    /// `grip::SET_DOWN_TILT_TOLERANCE` is carried onto the floor, meets it on the path's last
+    /// slope wherever its sag puts it, and lands short of the place along the carry.
+    pub set_down_level: bool,
     /// End the carry off the place by the move a turned parcel makes as the release lets it tip
     /// flat about its low corner, so that it settles on the place (`grip::settling_shift`).
     pub set_down_settle: bool,
@@ -86,6 +91,9 @@ impl Default for Schedule {
             retime_retreat: true,
             set_down_speed: 0.1,
             set_down_sag: true,
+            // `thesis-limits-report` 653 (seed 1): 2.9 mm from its place without it, 0.8 mm
+            // with it; docs/campaign.md, fix "set-down-level".
+            set_down_level: true,
             // All 2000 `warehouse` episodes at seed 1: 103 failures off, 86 on (missed targets 47
             // to 32); docs/campaign.md, fix "set-down-settle".
             set_down_settle: true,
