@@ -644,18 +644,24 @@ substep costs little: nothing but the parcel's rest on the floor to solve) 737 M
 instead of `implicitfast` (no damping in the scene, so the same integration without the
 second factorisation of M) 687 M; no collisions on links 0–3, which no parcel of 2000
 `warehouse` episodes ever touched (links 5–7 did) 661 M; the final position moved by under a
-micrometre. A sparse Jacobian (795 M) and the CG solver (836 M) cost more.
+micrometre. A sparse Jacobian (795 M) and the CG solver (836 M) cost more. Later (episodes 3..8
+of `thesis`, one process, with their plans): the whole step extended from the arms' free motion
+to any step where the parcel rests on the floor, touched by nothing but the fingertips (the
+squeeze before lift-off, the release once the parcel stands) 3 204 → 2 978 M, and the passive
+forces switched off (`<flag spring damper>`: the scene has no springs or dampers; rows
+bit-identical) 2 934 M. On `physics-check` over 1 000 episodes the resting step left the
+agreement as it was: one disagreement, 810.
 
-The disagreements at seed 1, as replayed on 2026-12-25 (1000 episodes, both profiles): over
-the 1000 successes of both the fast parcel ends −0.04 mm from the accurate one along the carry (y) at the median, −0.17 / +0.05 mm at the 5th / 95th percentiles, but a tail
-of about ten ends 1.6–2.1 mm further along it. 653, 676 and 686 are that tail: in the carry's
-last descent the fast parcel hangs up to 5.5–6.5 mm higher, touches the floor up to 0.3 s later
-while still moving along y at about 10 mm/s, and ends 2.06–2.13 mm further (both within 3 mm of
-the place). 810 ends 19.3 mm apart along x, turned on both profiles: its parcel yaws and slides
-along the push in an oscillation that grows through the carry's descent (the one `thesis`
-failure of docs/campaign.md), and the release finds the two at different phases of it. 952's
-5.4 % mass difference (its wrist went unstable in the regrasp) is gone with the levelling
-bounded by the joints' speed.
+The disagreements at seed 1, as replayed on 2026-12-25 (1000 episodes, both profiles). A tail
+of about ten parcels used to end 1.6–2.1 mm further along the carry on `fast` (653, 676 and 686
+beyond 2 mm): level parcels were carried onto the floor and landed where their sag met the
+carry's last slope, and the fast parcel's sag had crossed the set-down's 2 mm tolerance where the
+accurate one's had not. With every parcel set down vertically (`schedule.set_down_level`,
+docs/campaign.md) they end 0.01, 0.03 and 0.02 mm apart. 810 ends apart along x, turned on both
+profiles: its parcel yaws and slides along the push in an oscillation that grows through the
+carry's descent (the one `thesis` failure of docs/campaign.md), and the release finds the two at
+different phases of it. 952's 5.4 % mass difference (its wrist went unstable in the regrasp) is
+gone with the levelling bounded by the joints' speed.
 
 The plant's `mj_step1`/`mj_step2` split (no `mj_forward` per step) leaves the trajectory for a
 given torque sequence bit-identical to plain `mj_step` (tested); what changes is the sensed

@@ -343,7 +343,7 @@ struct RunArgs {
     #[arg(long, allow_hyphen_values = true)]
     control_rate: Option<f64>,
     /// Physics profile (`scene.physics`): `accurate` (the reference) or `fast` (2× the
-    /// timestep and one whole step in free motion, condim 4 on the fingertips, Euler; validated
+    /// timestep and one whole step while the parcel rests, condim 4 on the fingertips, Euler; validated
     /// in docs/performance.md).
     #[arg(long, value_parser = parse_physics)]
     physics: Option<plant_api::Physics>,

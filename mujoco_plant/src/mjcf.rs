@@ -318,7 +318,11 @@ fn header(x: &mut Xml, spec: &SceneSpec) {
         ("cone", "elliptic".into()),
         ("impratio", "10".into()),
     ];
-    x.leaf("option", &option);
+    x.open("option", &option);
+    // The scene has no joint springs or dampers (`joint_elem` writes none): MuJoCo skips the
+    // passive forces' loops, the same forces (zero) at less cost.
+    x.leaf("flag", &[("spring", "disable".into()), ("damper", "disable".into())]);
+    x.close();
 }
 
 fn parcel(x: &mut Xml, spec: &SceneSpec) {

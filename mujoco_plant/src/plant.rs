@@ -6,9 +6,9 @@ use plant_api::{Actuation, N_ARMS, N_JOINTS, Physics, Plant, PlantError, SceneSp
 
 use crate::mjcf::{self, ARM_PREFIXES, PARCEL};
 
-/// How far (m) every fingertip must be from the parcel and the floor for the `fast` profile's
-/// free-motion step: a fingertip at 1.5 m/s, faster than any reference asks, covers 6 mm in a
-/// 1/240 s step, so it is stepped finely again a few steps before it touches.
+/// How far (m) a fingertip not touching the parcel must be from it and the floor for the `fast`
+/// profile's whole step: a fingertip at 1.5 m/s, faster than any reference asks, covers 6 mm in
+/// a 1/240 s step, so it is stepped finely again a few steps before it touches.
 const FREE_MOTION_CLEARANCE: f64 = 0.02;
 /// Below these speeds (m/s, rad/s) the parcel rests on the floor; one that still settles after
 /// the release is stepped finely.
@@ -257,7 +257,7 @@ impl MujocoPlant {
                 ctrl[a.ctrl[j]] = tau[arm][j];
             }
         }
-        // The plant's substeps (the free-motion step of `fast` included): the same physics.
+        // The plant's substeps (the whole step of `fast` on a resting parcel included): the same physics.
         for _ in 0..self.set_substeps(h)? {
             self.data.step();
         }
@@ -334,36 +334,53 @@ impl MujocoPlant {
 
     /// Sets MuJoCo's timestep for a control step of `h` s from the current state and returns
     /// the number of substeps: the profile's [`effective_timestep`](SceneSpec::effective_timestep),
-    /// or in `fast` one step of `h` while the arms move free ([`in_free_motion`](Self::in_free_motion)):
-    /// nothing then touches the arms and the parcel rests, the motion the accurate step would
-    /// resolve is the arms' alone, and the step costs a quarter of two substeps with contacts.
+    /// or in `fast` one step of `h` while the parcel rests ([`parcel_rests`](Self::parcel_rests)):
+    /// the arms' free motion, whose step costs a quarter of two substeps with contacts, and the
+    /// squeeze and release of a parcel that does not move (on `thesis` episodes 3..8 at seed 1,
+    /// callgrind: 9.6 % of the episodes' instructions; validated by `physics-check`).
     fn set_substeps(&mut self, h: f64) -> Result<usize, PlantError> {
         let dt = self.spec.effective_timestep();
         let n = substeps(h, dt)?;
-        let (n, dt) = if self.spec.physics == Physics::Fast && self.in_free_motion() { (1, h) } else { (n, dt) };
+        let (n, dt) = if self.steps_whole() { (1, h) } else { (n, dt) };
         if self.data.model_opt().timestep != dt {
             self.data.model_opt_mut().timestep = dt;
         }
         Ok(n)
     }
 
-    /// Whether nothing touches the arms, the parcel rests on the floor and every fingertip is
-    /// at least [`FREE_MOTION_CLEARANCE`] from the parcel and the floor (the contacts and poses
-    /// of the last `mj_step1`).
-    fn in_free_motion(&self) -> bool {
+    /// Whether the next control step runs as one MuJoCo step of its whole length: in `fast`
+    /// while the parcel rests ([`set_substeps`](Self::set_substeps)), never in `accurate`.
+    pub fn steps_whole(&self) -> bool {
+        self.spec.physics == Physics::Fast && self.parcel_rests()
+    }
+
+    /// Whether the parcel rests on the floor touched by nothing but the floor and the
+    /// fingertips, and every fingertip either touches it or keeps at least
+    /// [`FREE_MOTION_CLEARANCE`] from it and the floor (the contacts and poses of the last
+    /// `mj_step1`).
+    fn parcel_rests(&self) -> bool {
         let (parcel, floor) = (self.idx.parcel_geom as i32, self.idx.floor_geom as i32);
-        let only_parcel_on_floor = self.data.contact().iter().all(|c| (c.geom[0] == parcel && c.geom[1] == floor) || (c.geom[0] == floor && c.geom[1] == parcel));
-        if !only_parcel_on_floor {
-            return false;
+        let tips = self.idx.arms.each_ref().map(|a| a.fingertip_geom as i32);
+        let (mut on_floor, mut touching) = (false, [false; N_ARMS]);
+        for c in self.data.contact() {
+            let is = |a: i32, b: i32| (c.geom[0] == a && c.geom[1] == b) || (c.geom[0] == b && c.geom[1] == a);
+            if is(parcel, floor) {
+                on_floor = true;
+            } else if let Some(arm) = tips.iter().position(|&t| is(t, parcel)) {
+                touching[arm] = true;
+            } else {
+                // A link on the parcel, a fingertip on the floor.
+                return false;
+            }
         }
         let (qvel, pd) = (self.data.qvel(), self.idx.parcel_dof);
         let speed = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if speed(&qvel[pd..pd + 3]) > REST_SPEED || speed(&qvel[pd + 3..pd + 6]) > REST_RATE {
+        if !on_floor || speed(&qvel[pd..pd + 3]) > REST_SPEED || speed(&qvel[pd + 3..pd + 6]) > REST_RATE {
             return false;
         }
         let (xpos, xmat, size) = (self.data.geom_xpos(), self.data.geom_xmat(), self.model().geom_size());
         let (c, r, half) = (xpos[self.idx.parcel_geom], xmat[self.idx.parcel_geom], size[self.idx.parcel_geom]);
-        self.idx.arms.iter().all(|a| {
+        self.idx.arms.iter().zip(touching).all(|(a, touching)| {
             let tip = xpos[a.fingertip_geom];
             let radius = size[a.fingertip_geom][0];
             let d: [f64; 3] = std::array::from_fn(|k| tip[k] - c[k]);
@@ -373,7 +390,7 @@ impl MujocoPlant {
                 (local.abs() - half[i]).max(0.0)
             });
             let to_box = outside.map(|e| e * e).sum::<f64>().sqrt();
-            to_box - radius > FREE_MOTION_CLEARANCE && tip[2] - radius > FREE_MOTION_CLEARANCE
+            touching || (to_box - radius > FREE_MOTION_CLEARANCE && tip[2] - radius > FREE_MOTION_CLEARANCE)
         })
     }
 

@@ -144,6 +144,10 @@ fn options_and_contact_parameters_hold() {
     assert_eq!(o.impratio, 10.0);
     assert_eq!(o.timestep, 1e-3);
     assert_eq!(o.gravity, [0.1, 0.0, -9.8]);
+    // No springs or dampers in the scene, and MuJoCo told so: their passive forces are skipped.
+    let off = MjtDisableBit::mjDSBL_SPRING as i32 | MjtDisableBit::mjDSBL_DAMPER as i32;
+    assert_eq!(o.disableflags & off, off);
+    assert!(m.jnt_stiffness().iter().chain(m.dof_damping()).all(|&v| v == 0.0));
     for arm in &p.indices().arms {
         assert_eq!(m.geom_condim()[arm.fingertip_geom], 6);
         assert_eq!(m.geom_size()[arm.fingertip_geom][0], 0.04);
@@ -308,6 +312,50 @@ fn parcel_rests_on_the_floor() {
     assert!(worst < 1e-3, "{worst}");
     assert!(worst_xy < 1e-6, "{worst_xy}");
     assert_eq!(parcel_contacts_except_floor(p.data(), &p), 0);
+}
+
+/// `fast` steps a control step whole while the parcel rests on the floor and every fingertip
+/// either touches it or keeps 2 cm from it and the floor; `accurate` never does.
+#[test]
+fn the_fast_profile_steps_whole_only_while_the_parcel_rests() {
+    let spec = SceneSpec { physics: Physics::Fast, ..SceneSpec::default() };
+    let (mut fast, mut accurate) = (MujocoPlant::new(&spec).unwrap(), plant());
+    for p in [&mut fast, &mut accurate] {
+        for _ in 0..24 {
+            p.apply(&hold_torques(p));
+            p.step(1.0 / 240.0).unwrap();
+        }
+    }
+    assert!(fast.steps_whole(), "arms far from the resting parcel");
+    assert!(!accurate.steps_whole());
+    let (hx, z) = (0.5 * spec.parcel_size[0], 0.5 * spec.parcel_size[2]);
+    let (x0, y) = (spec.parcel_start_xy[0], spec.parcel_start_xy[1]);
+    let level = [1.0, 0.0, 0.0, 0.0];
+    // In the air: stepped finely (sliding: `the_fast_profile_steps_free_motion_whole`).
+    fast.set_parcel_state([x0, y, z + 0.05], level, [0.0; 6]);
+    assert!(!fast.steps_whole(), "parcel in the air");
+    fast.set_parcel_state([x0, y, z], level, [0.0; 6]);
+    // The fingertips pressing 1 mm into the ±x faces (the squeeze), then 1 cm off them (the
+    // approach's last centimetres).
+    let r = spec.fingertip_radius;
+    let c = 0.5_f64.sqrt();
+    let guesses = [[-0.5, 0.6, 0.0, -1.5, 0.0, 1.0, 0.0], [0.5, 0.6, 0.0, -1.5, 0.0, 1.0, 0.0]];
+    let place_tips = |p: &mut MujocoPlant, off: f64| {
+        let goals = [
+            FingertipGoal { position: [x0 - (hx + r + off), y, z], tool_axis: Some([c, 0.0, -c]) },
+            FingertipGoal { position: [x0 + hx + r + off, y, z], tool_axis: Some([-c, 0.0, -c]) },
+        ];
+        for arm in 0..2 {
+            let q = fingertip_ik(p.model(), &p.indices().arms[arm], &goals[arm], guesses[arm]).unwrap();
+            p.set_arm_state(arm, &q, &[0.0; N_JOINTS]);
+        }
+    };
+    place_tips(&mut fast, -0.001);
+    assert_eq!(parcel_contacts_except_floor(fast.data(), &fast), 2, "both fingertips touch");
+    assert!(fast.steps_whole(), "squeezed, resting");
+    place_tips(&mut fast, 0.01);
+    assert_eq!(parcel_contacts_except_floor(fast.data(), &fast), 0);
+    assert!(!fast.steps_whole(), "fingertips 1 cm from the faces");
 }
 
 /// Both fingertips press the parcel's ±x faces with a known force F through τ = qfrc_bias +
@@ -621,9 +669,10 @@ fn plant_step_equals_plain_mj_step() {
     }
 }
 
-/// `fast` steps a control step whole while the arms move free (nothing touches them, the parcel
-/// rests, every fingertip 2 cm or more from the parcel and the floor) and in two substeps
-/// otherwise; `accurate` always in four.
+/// `fast` steps a control step whole while the arms move free (the parcel rests, every fingertip
+/// 2 cm or more from the parcel and the floor) and in two substeps otherwise; `accurate` always
+/// in four. (A resting parcel squeezed by both fingertips:
+/// `the_fast_profile_steps_whole_only_while_the_parcel_rests`.)
 #[test]
 fn the_fast_profile_steps_free_motion_whole() {
     let h = 1.0 / 240.0;
@@ -658,7 +707,7 @@ fn the_fast_profile_steps_free_motion_whole() {
     assert_eq!(substep_after_a_step(Physics::Accurate, None, 0.0), h / 4.0);
     // The parcel sliding at 5 cm/s.
     assert_eq!(substep_after_a_step(Physics::Fast, None, 0.05), h / 2.0);
-    // A fingertip 1 cm from the parcel, 3 mm into it; 5 cm away.
+    // A fingertip 1 cm from the parcel, 3 mm into it (pushing it off its rest); 5 cm away.
     assert_eq!(substep_after_a_step(Physics::Fast, Some(0.01), 0.0), h / 2.0);
     assert_eq!(substep_after_a_step(Physics::Fast, Some(-0.003), 0.0), h / 2.0);
     assert_eq!(substep_after_a_step(Physics::Fast, Some(0.05), 0.0), h);

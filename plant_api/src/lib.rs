@@ -114,9 +114,10 @@ pub enum Physics {
     #[default]
     Accurate,
     /// For campaigns: twice the timestep (1/480 s by default: two substeps per 1/240 s control
-    /// step), and one whole step while the arms move free (nothing touches them, the parcel
-    /// rests, every fingertip at least 2 cm from the parcel and the floor: the approach from
-    /// the start, the retreat); condim 4 on the fingertip contacts (torsional friction without
+    /// step), and one whole step while the parcel rests on the floor (nothing but the floor and
+    /// the fingertips touches it, every fingertip touches it or keeps at least 2 cm from it and
+    /// the floor: the approach from the start, the squeeze before lift-off, the release once
+    /// the parcel stands, the retreat); condim 4 on the fingertip contacts (torsional friction without
     /// rolling friction, which fixed fingertips do not need); the `Euler` integrator (the same
     /// integration as `implicitfast` in a scene without damping); the solver as in `accurate`.
     /// Its agreement with `accurate` is measured in docs/performance.md.
