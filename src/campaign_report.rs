@@ -885,8 +885,9 @@ pub const FIXES: [Fix; 26] = [
         fix: "Every parcel's carry ends with its low corner `SET_DOWN_CLEARANCE` above the floor and the release's set-down lowers it \
               vertically onto its place (`schedule.set_down_level`). All 2 000 `thesis` parcels: 1 failure either way (810), placement p90 \
               1.66 → 1.47 mm, p99 3.03 → 2.93, largest 4.88 → 4.42; `physics-check` over 1 000: disagreements beyond 2 mm 4 → 1 (810). \
-              All 2 000 `warehouse` parcels: 85 failures either way (694, 872 and 1532 saved; 140 and 704 lost as `turned`, which land at \
-              another phase of the yaw–push oscillation of 810, and 1915 `missed_target`)",
+              All 2 000 `warehouse` parcels: 85 failures either way (694, 872 and 1532 saved; lost: 140 `turned`, whose yaw swings by \
+              ±5° through the carry's descent and is caught at another phase of it as the later set-down begins, 704 `turned` by 5.01° \
+              against 4.91°, and 1915 `missed_target`)",
         ablation: "schedule.set_down_level = false",
         ablate: |p| p.schedule.set_down_level = false,
         test: "a_level_parcel_is_set_down_on_its_place_by_both_profiles",
