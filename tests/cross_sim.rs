@@ -29,14 +29,13 @@ fn five_kilograms_succeeds_on_rapier_and_both_plants_estimate_the_same_mass() {
         let rel = (ra.mass_estimate_kg - mj.mass_estimate_kg).abs() / mj.mass_estimate_kg;
         assert!(rel < 0.05, "m̂ rapier {} vs MuJoCo {}", ra.mass_estimate_kg, mj.mass_estimate_kg);
         assert!(ra.max_slip_m < 0.01, "rapier slip {}", ra.max_slip_m);
-        // The carry's peak squeeze, rapier over MuJoCo, each pinned within ±0.05. Measured in the
-        // default case 1.108 (89.6 against 80.8 N) with the payload's inertia along the vertical
-        // in the model (`estimator.vertical_payload_inertia`); 1.365 (111.1 against 81.4 N) before,
-        // since A3's hold carries its share of the push (`hybrid.a3_contact_reaction`; 1.001
-        // without it), not explained: rapier's parcel does not slip (0.6 mm); fig. 4.2's
-        // non-adaptive case 1.000 (80.4 against 80.4 N).
+        // The carry's peak squeeze, rapier over MuJoCo, pinned within ±0.05. Measured 1.000 in
+        // both cases (80.4 against 80.4 N) since every parcel is set down vertically
+        // (`schedule.set_down_level`); the default case gave 1.108 (89.6 against 80.8 N) while
+        // a level parcel was carried onto the floor on the carry's last slope, and does again
+        // with the set-down of level parcels off.
         let ratio = ra.carry_peak_force_n / mj.carry_peak_force_n;
-        let measured = if row.case.group == "table-4.3" { 1.108 } else { 1.000 };
+        let measured = 1.000;
         assert!(
             (ratio - measured).abs() < 0.05,
             "{}: carry peak rapier {} vs MuJoCo {} (ratio {ratio}, measured {measured})",

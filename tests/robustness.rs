@@ -343,10 +343,10 @@ fn a_turned_parcel_is_set_down_on_its_low_corner_without_spinning_the_tools() {
 /// The set-down's sag. A heavy parcel hangs below its reference, and the carry's path comes down
 /// onto the place on a diagonal: its bottom met the floor while the carry still moved it, and
 /// the impact spun a tool through torsional friction (episode 53, 9.8 kg: arm 1's A7 past its
-/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 3). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
+/// datasheet speed with the parcel 3 mm above its rest and its reference 17 mm; pinned now on 141 and 40, A7 in the carry: 3 is set down by `schedule.set_down_level`'s clearance alone). The carry now ends higher by the measured sag (`schedule.set_down_sag`).
 #[test]
 fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
-    warehouse_saved(&[(141, 10.884), (3, 7.035)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
+    warehouse_saved(&[(141, 10.884), (40, 8.984)], |c| c.schedule.set_down_sag = false, |s| stopped_in_the_carry(s, &["A7"]));
 }
 
 /// The floor yaw. The fingertips pushed along world x on faces turned by the parcel's yaw: the
@@ -539,11 +539,12 @@ fn a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist() {
 /// its centre moving by about half its height times the sine of the turn (docs/campaign.md,
 /// "Where the missed targets of `warehouse` went off"). With the carry ending off the place
 /// against that move (`schedule.set_down_settle`) both come to rest on it; without, 69
-/// (6.8 kg) settled 12.3 mm off along +y and 140 (4.0 kg) 10.1 mm along −x.
+/// (6.8 kg) settled 12.3 mm off along +y and 31 (3.5 kg) 11.5 mm along −x (140, pinned here
+/// before, is lost to `turned` since every parcel is set down: docs/campaign.md).
 #[test]
 fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (140, 3.974, 0, -0.010)] {
+    for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (31, 3.466, 0, -0.010)] {
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_settle = false);
         assert!(missed_by(&without, k, bound), "episode {index} without the fix: {:?} {:?}", without.failure, without.placement.error_m);
     }

@@ -56,9 +56,11 @@ fn fastest_picks_the_default_parcel_in_under_six_seconds_inside_every_limit() {
     // (`limits.fastest_carry_velocity_fraction`), which took the `fastest` carries that stop at
     // a velocity limit from 19.5 % of 200 `thesis` parcels to 5 %; 5.187 s with the regrasp's
     // probe lift (1.1 s) at the carry's start; 5.658 s with the carry at 70 % of the speeds and
-    // 40 % of the acceleration bounds, the other moves at 60 % (`warehouse`: 635 -> 447 failures).
-    assert!(cycle <= 5.66, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
-    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 5.66);
+    // 40 % of the acceleration bounds, the other moves at 60 % (`warehouse`: 635 -> 447 failures);
+    // 5.704 s with every parcel set down, the level one too (`schedule.set_down_level`: the
+    // release lowers it the 5 mm the carry's end keeps it above the floor).
+    assert!(cycle <= 5.71, "cycle {cycle} s, phases {:?}", s.phase_durations_s);
+    assert!(s.picks_per_hour.unwrap() >= 3600.0 / 5.71);
     assert!(velocity_ratio(&e) < 1.0 && !s.torque_limit_exceeded, "{:?} {:?}", s.max_joint_velocity_rad_s, s.max_joint_torque_nm);
     assert!(s.torque_saturated_s.iter().flatten().all(|&t| t == 0.0), "{:?}", s.torque_saturated_s);
     let tau = torque_limits();
