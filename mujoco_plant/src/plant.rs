@@ -337,7 +337,7 @@ impl MujocoPlant {
     /// or in `fast` one step of `h` while the parcel rests ([`parcel_rests`](Self::parcel_rests)):
     /// the arms' free motion, whose step costs a quarter of two substeps with contacts, and the
     /// squeeze and release of a parcel that does not move (on `thesis` episodes 3..8 at seed 1,
-    /// callgrind: 9.6 % of the episodes' instructions; validated by `physics-check`).
+    /// callgrind: 7.1 % of the episodes' instructions; validated by `physics-check`).
     fn set_substeps(&mut self, h: f64) -> Result<usize, PlantError> {
         let dt = self.spec.effective_timestep();
         let n = substeps(h, dt)?;

@@ -153,14 +153,15 @@ impl GripState {
 impl GripState {
     /// Follow the end of the carry for the believed box `size`, turned by `quat` (`[w, x, y, z]`)
     /// and hanging `sag` (m) below its reference: raised to keep its low corner
-    /// [`SET_DOWN_CLEARANCE`] above the floor (unless it drops no more than `tolerance` below
-    /// its level bottom: then the carry ends at the place), and, with `settle` (the time
+    /// [`SET_DOWN_CLEARANCE`] above the floor (unless it drops less than `tolerance` below its
+    /// level bottom: then the carry ends at the place), and, with `settle` (the time
     /// constant of its follow, s), moved in the floor plane against the [`settling_shift`] it
     /// makes when the release lets it tip flat about that corner, so that it comes to rest on
     /// its place.
     pub fn aim_set_down(&mut self, quat: &[f64; 4], size: &[f64; 3], sag: f64, tolerance: f64, settle: Option<f64>, h: f64) {
         let drop = corner_drop(quat, size) + sag.max(0.0);
-        let target = if drop > tolerance { drop + SET_DOWN_CLEARANCE } else { 0.0 };
+        // `>=`: with no tolerance even an exactly level parcel is raised.
+        let target = if drop >= tolerance { drop + SET_DOWN_CLEARANCE } else { 0.0 };
         let follow = (h / SET_DOWN_RAISE_TIME).min(1.0);
         self.set_down_raise += (target - self.set_down_raise) * follow;
         let shift = if settle.is_some() { settling_shift(quat, size) } else { [0.0; 2] };
@@ -275,6 +276,11 @@ mod tests {
             grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, -0.008, SET_DOWN_TILT_TOLERANCE, Some(0.5), 1.0 / 240.0);
         }
         assert!(grip.set_down_raise < 1e-6, "{}", grip.set_down_raise);
+        // With no tolerance (`schedule.set_down_level`) a level parcel's carry ends the clearance up.
+        for _ in 0..240 {
+            grip.aim_set_down(&[1.0, 0.0, 0.0, 0.0], &size, 0.0, 0.0, None, 1.0 / 240.0);
+        }
+        assert!((grip.set_down_raise - SET_DOWN_CLEARANCE).abs() < 1e-6, "{}", grip.set_down_raise);
     }
 
     /// A parcel turned 0.1 rad about the grasp axis: the carry ends off the place against the
