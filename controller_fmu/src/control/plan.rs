@@ -10,11 +10,11 @@ use super::params::{ParamError, Params};
 use super::supervisor::Timeline;
 use super::timing::{
     CARRY_GRID, CarryPath, FingertipPath, JointBounds, force_phase_min_durations, JointMove, LINE_GRID, PathLoad, PathPoint, PathProfile, StraightLine, TimingLimits, TimingMode, friction_acceleration_bound,
-    joint_segment, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
+    joint_segment, planner_ik_options, quintic_joint_min_duration, quintic_min_duration, quintic_min_duration_friction, sample_joint_path, segment_sweeps_box,
     time_optimal_profile,
 };
 use super::trajectory::{ParcelReference, TrajectoryParams, move_path_end, move_path_start, quintic_time_scaling};
-use crate::model::{Arm, ChainMode, IkOptions, LOCKED_A3_DOFS, se3};
+use crate::model::{Arm, ChainMode, LOCKED_A3_DOFS, se3};
 
 /// Points along the carry at which the reach is checked.
 const REACH_SAMPLES: usize = 8;
@@ -618,7 +618,7 @@ impl Plan {
     }
 
     fn solve_ik(&self, arm: usize, target_world: &Matrix4<f64>, seed: &SVector<f64, 7>, parameter: &'static str, what: &'static str) -> Result<SVector<f64, 7>, ParamError> {
-        let options = IkOptions { tolerance_rotation: 1e-7, tolerance_translation: 1e-7, ..IkOptions::default() };
+        let options = planner_ik_options(1e-7);
         let unreachable = |e: crate::model::IkError| ParamError::Unreachable { parameter, arm: arm + 1, what, reason: e.to_string() };
         match self.params.chain {
             ChainMode::Full7 => self.models[arm].inverse_kinematics_world(target_world, seed, &options).map_err(unreachable),

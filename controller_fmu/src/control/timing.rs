@@ -136,6 +136,17 @@ pub const CARRY_GRID: usize = 100;
 pub const LINE_GRID: usize = 24;
 /// Time samples of a quintic's check.
 const QUINTIC_SAMPLES: usize = 200;
+/// The planner's inverse kinematics gives up after this many iterations. Over the plans of 400
+/// `thesis` and 400 `warehouse` episodes (seed 1; about 370 000 solves) every solve that
+/// converged did so within 19 iterations; the ones that did not (a seed on the wrong branch, a
+/// pose past a joint limit: about 40 per plan) ran all 200 of [`IkOptions::default`], whose last
+/// 140 were 4.7 % of a fast episode's instructions (callgrind; the rows are unchanged).
+pub const PLANNER_IK_ITERATIONS: usize = 60;
+
+/// The planner's inverse-kinematics settings: converged at `tolerance` (rad and m).
+pub fn planner_ik_options(tolerance: f64) -> IkOptions {
+    IkOptions { max_iterations: PLANNER_IK_ITERATIONS, tolerance_rotation: tolerance, tolerance_translation: tolerance, ..IkOptions::default() }
+}
 /// Directions of the polygon that stands in for the friction circle (inscribed, conservative).
 const FRICTION_SIDES: usize = 16;
 
@@ -317,7 +328,7 @@ pub fn sample_joint_path<const G: usize>(
 ) -> Result<[PathPoint; G], ParamError> {
     let n = G - 1;
     let mut points = [PathPoint::default(); G];
-    let options = IkOptions { tolerance_rotation: 1e-9, tolerance_translation: 1e-9, ..IkOptions::default() };
+    let options = planner_ik_options(1e-9);
     let unreachable = |e: crate::model::IkError| ParamError::Unreachable { parameter, arm: arm + 1, what, reason: e.to_string() };
     let singular = || ParamError::Unreachable { parameter, arm: arm + 1, what, reason: "singular on the path".into() };
     let mut q = *seed;
@@ -895,6 +906,26 @@ pub fn segment_sweeps_box(models: &[Arm<7>; 2], start: &[SVector<f64, 7>; 2], go
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The planner's iteration cap leaves a margin of three: from a seed 0.3 rad (per joint, at
+    /// most) off a reachable pose, both chains converge to 1e-9 within a third of it.
+    #[test]
+    fn the_planner_ik_converges_well_within_its_iteration_cap() {
+        use crate::model::reference::{random_theta, random_vector};
+        use rand::SeedableRng;
+        fn check<const N: usize>(arm: &Arm<N>, seed: u64) {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let options = IkOptions { max_iterations: PLANNER_IK_ITERATIONS / 3, ..planner_ik_options(1e-9) };
+            for k in 0..200 {
+                let solution = random_theta(arm, &mut rng) * 0.8;
+                let start = solution + random_vector::<N>(&mut rng, 0.3);
+                let target = arm.forward_kinematics(&solution);
+                arm.inverse_kinematics(&target, &start, &options).unwrap_or_else(|e| panic!("case {k}: {e}"));
+            }
+        }
+        check(&Arm::<7>::iiwa14(ChainMode::Full7).expect("iiwa"), 7);
+        check(&Arm::<6>::iiwa14(ChainMode::LockedA3).expect("iiwa"), 6);
+    }
 
     #[test]
     fn a_double_s_runs_from_rest_to_rest_inside_its_bounds() {

@@ -42,7 +42,7 @@ mod ik;
 mod kinematics;
 mod linalg;
 #[cfg(test)]
-mod reference;
+pub(crate) mod reference;
 pub mod se3;
 pub mod urdf;
 
