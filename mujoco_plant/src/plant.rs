@@ -26,8 +26,6 @@ pub struct ArmIndices {
     pub qpos: [usize; N_JOINTS],
     /// `qvel` (dof) address of each joint.
     pub dof: [usize; N_JOINTS],
-    /// `ctrl` address of each joint's motor.
-    pub ctrl: [usize; N_JOINTS],
     /// Control range `[lo, hi]` of each motor, N·m.
     pub ctrlrange: [[f64; 2]; N_JOINTS],
     /// Fingertip sphere geom id.
@@ -64,7 +62,6 @@ impl SceneIndices {
             let mut a = ArmIndices {
                 qpos: [0; N_JOINTS],
                 dof: [0; N_JOINTS],
-                ctrl: [0; N_JOINTS],
                 ctrlrange: [[0.0; 2]; N_JOINTS],
                 fingertip_geom: id(MjtObjBase::mjOBJ_GEOM, &format!("{prefix}fingertip"))?,
                 fingertip_site: id(MjtObjBase::mjOBJ_SITE, &format!("{prefix}fingertip"))?,
@@ -75,7 +72,6 @@ impl SceneIndices {
                 let ctrl = model.actuator_ctrladr()[act] as usize;
                 a.qpos[j] = model.jnt_qposadr()[jnt] as usize;
                 a.dof[j] = model.jnt_dofadr()[jnt] as usize;
-                a.ctrl[j] = ctrl;
                 a.ctrlrange[j] = model.actuator_ctrlrange()[ctrl];
             }
             arms.push(a);
@@ -143,8 +139,12 @@ fn hash_xml(xml: &str) -> u64 {
 const SNAPSHOT_STATE: u32 = MjtState::mjSTATE_INTEGRATION as u32;
 
 fn compile(xml: &str) -> Result<(PlantData, SceneIndices), PlantError> {
-    let model = MjModel::from_xml_string(xml).map_err(|e| PlantError::Backend(e.to_string()))?;
+    let mut model = MjModel::from_xml_string(xml).map_err(|e| PlantError::Backend(e.to_string()))?;
     let idx = SceneIndices::find(&model)?;
+    // The motors are gear-1 joint motors: their torque is the joint's, so the plant writes it to
+    // `qfrc_applied` and MuJoCo skips its actuation stage (2 % of a fast episode; the same sums,
+    // bit for bit). The scene keeps its motors for other masters, which write `ctrl`.
+    model.opt_mut().disableflags |= MjtDisableBit::mjDSBL_ACTUATION as i32;
     let data = MjData::try_new(Box::new(model)).map_err(|e| PlantError::Backend(e.to_string()))?;
     Ok((data, idx))
 }
@@ -244,19 +244,14 @@ impl MujocoPlant {
         (pick(&jp), pick(&jr))
     }
 
-    /// `mj_step` over a control step of `h` s, in the plant's substeps, with `tau` written to the
-    /// motors' controls: no clipping, no checks, no sensing. The floor that `parcel-lift bench` measures the plant's own step against;
+    /// `mj_step` over a control step of `h` s, in the plant's substeps, with `tau` written as the
+    /// joint torques: no clipping, no checks, no sensing. The floor that `parcel-lift bench` measures the plant's own step against;
     /// the plant is left with a forward-inconsistent data (call [`reset`](Plant::reset) after).
     ///
     /// # Errors
     /// [`PlantError::StepLength`] if `h` is not a multiple of the scene's timestep.
     pub fn bare_mj_step(&mut self, tau: &[[f64; N_JOINTS]; N_ARMS], h: f64) -> Result<(), PlantError> {
-        let ctrl = self.data.ctrl_mut();
-        for (arm, a) in self.idx.arms.iter().enumerate() {
-            for j in 0..N_JOINTS {
-                ctrl[a.ctrl[j]] = tau[arm][j];
-            }
-        }
+        self.write_joint_torques(tau);
         // The plant's substeps (the whole step of `fast` on a resting parcel included): the same physics.
         for _ in 0..self.set_substeps(h)? {
             self.data.step();
@@ -330,6 +325,16 @@ impl MujocoPlant {
             .filter(|(_, c)| (c.geom[0] == tip && c.geom[1] == parcel) || (c.geom[0] == parcel && c.geom[1] == tip))
             .map(|(i, _)| self.data.contact_force(i)[0])
             .sum()
+    }
+
+    /// Writes the arms' joint torques to `qfrc_applied` (actuation is disabled: see `compile`).
+    fn write_joint_torques(&mut self, tau: &[[f64; N_JOINTS]; N_ARMS]) {
+        let qfrc = self.data.qfrc_applied_mut();
+        for (arm, a) in self.idx.arms.iter().enumerate() {
+            for j in 0..N_JOINTS {
+                qfrc[a.dof[j]] = tau[arm][j];
+            }
+        }
     }
 
     /// Sets MuJoCo's timestep for a control step of `h` s from the current state and returns
@@ -490,12 +495,8 @@ impl Plant for MujocoPlant {
         if self.torques.check().is_err() {
             return; // keep the previous torques; `step` refuses until a finite apply
         }
-        let ctrl = self.data.ctrl_mut();
-        for (arm, a) in self.idx.arms.iter().enumerate() {
-            for j in 0..N_JOINTS {
-                ctrl[a.ctrl[j]] = self.torques.applied()[arm][j];
-            }
-        }
+        let tau = *self.torques.applied();
+        self.write_joint_torques(&tau);
     }
 
     fn step(&mut self, h: f64) -> Result<(), PlantError> {
@@ -506,7 +507,7 @@ impl Plant for MujocoPlant {
             return Err(PlantError::NonFiniteState { time, what });
         }
         // On entry mj_step1 has run for the current state (every mutating call ends in it or in
-        // mj_forward, and `apply` only writes ctrl), so the first substep is mj_step2 alone; the
+        // mj_forward, and `apply` only writes `qfrc_applied`), so the first substep is mj_step2 alone; the
         // rest are step1 + step2 = mj_step. The step ends in mj_step1 for the new state, whose
         // mj_step2 is the next step's first substep: no mj_forward, whose constraint solve
         // would only be repeated by that mj_step2.

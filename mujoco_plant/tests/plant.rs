@@ -499,10 +499,11 @@ fn torques_beyond_the_limits_are_clipped_and_reported() {
     assert_eq!(s.tau_applied[1][6], 39.0);
     assert!(!s.tau_clipped[1][6]);
     assert_eq!(s.clipped_count(), 2);
-    // MuJoCo applies exactly the clipped torque.
+    // MuJoCo applies exactly the clipped torque, as the joint's applied force.
     let arms = &p.indices().arms;
-    assert_eq!(p.data().qfrc_actuator()[arms[0].dof[0]], 320.0);
-    assert_eq!(p.data().qfrc_actuator()[arms[1].dof[5]], -40.0);
+    assert_eq!(p.data().qfrc_applied()[arms[0].dof[0]], 320.0);
+    assert_eq!(p.data().qfrc_applied()[arms[1].dof[5]], -40.0);
+    assert_eq!(p.data().qfrc_actuator()[arms[0].dof[0]], 0.0, "actuation is disabled");
 }
 
 #[test]
@@ -613,10 +614,11 @@ fn write_scene_xml_writes_a_loadable_file() {
     std::fs::remove_file(&path).unwrap();
 }
 
-/// The plant's stepping (mj_step2 first, mj_step1 last) follows plain mj_step exactly, on
-/// both profiles (four substeps of 1/960 s, or two of 1/480 s, per 1/240 s step); the sensed
-/// fingertip forces are those of plain mj_step's last solve, and the data's kinematics belong
-/// to the new state.
+/// The plant's stepping (mj_step2 first, mj_step1 last, the torques as `qfrc_applied` with
+/// actuation disabled) follows plain mj_step of the scene's motors driven through `ctrl`
+/// exactly, on both profiles (four substeps of 1/960 s, or two of 1/480 s, per 1/240 s step);
+/// the sensed fingertip forces are those of plain mj_step's last solve, and the data's
+/// kinematics belong to the new state.
 #[test]
 fn plant_step_equals_plain_mj_step() {
     for (physics, substeps) in [(Physics::Accurate, 4), (Physics::Fast, 2)] {
@@ -629,14 +631,23 @@ fn plant_step_equals_plain_mj_step() {
         let reach = 0.5 * spec.parcel_size[0] + spec.fingertip_radius - 0.003;
         p.set_parcel_state([tip[0] + reach, tip[1], tip[2]], [1.0, 0.0, 0.0, 0.0], [0.0; 6]);
         let (mut touching, mut free_steps) = (0, 0);
-        let mut d = MjData::new(Box::new(p.model().clone()));
+        let mut motors = p.model().clone();
+        let actuation = MjtDisableBit::mjDSBL_ACTUATION as i32;
+        assert_eq!(motors.opt().disableflags & actuation, actuation, "the plant skips MuJoCo's actuation");
+        motors.opt_mut().disableflags &= !actuation;
+        let motor = |arm: usize, j: usize| motors.name_to_id(MjtObjBase::mjOBJ_ACTUATOR, &format!("arm{}_A{}", arm + 1, j + 1)).expect("a motor per joint");
+        let ctrl_of: Vec<(usize, usize, usize)> = (0..2).flat_map(|arm| (0..N_JOINTS).map(move |j| (arm, j))).map(|(arm, j)| (arm, j, motor(arm, j))).collect();
+        let mut d = MjData::new(Box::new(motors));
         d.copy_state_from_data(p.data(), MjtState::mjSTATE_INTEGRATION as u32).unwrap();
         let h = 1.0 / 240.0;
         let (tip, parcel) = (p.indices().arms[0].fingertip_geom as i32, p.indices().parcel_geom as i32);
         for k in 0..60 {
             let tau = Actuation { tau: [[3.0 * (k as f64 * 0.1).sin(); N_JOINTS], [-2.0; N_JOINTS]] };
             p.apply(&tau);
-            d.ctrl_mut().copy_from_slice(p.data().ctrl());
+            let applied = p.sense().tau_applied;
+            for &(arm, j, a) in &ctrl_of {
+                d.ctrl_mut()[a] = applied[arm][j];
+            }
             p.step(h).unwrap();
             // The plant's substeps of this step: `fast` takes one whole step in free motion.
             let dt = p.model().opt().timestep;
