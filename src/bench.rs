@@ -464,20 +464,28 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     let grid100 = peak_rss_mib(&opts.exe, &["bench", "--memory-grid", "100", "--out", &format!("{tmp_s}/g100")])?;
     let n = opts.campaign_episodes.max(1);
     let n_s = n.to_string();
-    // episodes/s [profile][jobs 1, jobs 2, Ray], peak RSS of the 2-job campaign at N/4 and N.
-    let mut eps = [[f64::NAN; 3]; 2];
+    // episodes/s [profile][jobs 1, jobs 2] of each repeat, the repeats interleaved (this machine's
+    // speed drifts by up to 30 % between runs); Ray once per profile; peak RSS of the 2-job
+    // campaign at N/4 and N.
+    let mut eps_runs = [[[f64::NAN; THROUGHPUT_REPEATS]; 2]; 2];
+    let mut ray_eps = [f64::NAN; 2];
     let mut rss = [[f64::NAN; 2]; 2];
     let mut ray_note = String::new();
-    for (k, physics) in profiles.iter().enumerate() {
-        let name = physics.name();
-        for (j, jobs) in ["1", "2"].iter().enumerate() {
-            let dir = format!("{tmp_s}/campaign-{name}-{jobs}");
-            let (_, peak) = run_child(&opts.exe, &["campaign", "--envelope", "thesis", "--count", &n_s, "--seed", "1", "--jobs", jobs, "--physics", name, "--out", &dir])?;
-            eps[k][j] = episodes_per_second(Path::new(&dir))?;
-            if j == 1 {
-                rss[k][1] = peak;
+    for r in 0..THROUGHPUT_REPEATS {
+        for (k, physics) in profiles.iter().enumerate() {
+            let name = physics.name();
+            for (j, jobs) in ["1", "2"].iter().enumerate() {
+                let dir = format!("{tmp_s}/campaign-{name}-{jobs}-{r}");
+                let (_, peak) = run_child(&opts.exe, &["campaign", "--envelope", "thesis", "--count", &n_s, "--seed", "1", "--jobs", jobs, "--physics", name, "--out", &dir])?;
+                eps_runs[k][j][r] = episodes_per_second(Path::new(&dir))?;
+                if j == 1 {
+                    rss[k][1] = rss[k][1].max(peak);
+                }
             }
         }
+    }
+    for (k, physics) in profiles.iter().enumerate() {
+        let name = physics.name();
         let quarter = (n / 4).max(1).to_string();
         let (_, peak) = run_child(&opts.exe, &["campaign", "--envelope", "thesis", "--count", &quarter, "--seed", "1", "--jobs", "2", "--physics", name, "--out", &format!("{tmp_s}/campaign-{name}-q")])?;
         rss[k][0] = peak;
@@ -492,7 +500,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
                     .stderr(std::process::Stdio::null())
                     .status();
                 match status {
-                    Ok(s) if s.success() => eps[k][2] = episodes_per_second(Path::new(&dir))?,
+                    Ok(s) if s.success() => ray_eps[k] = episodes_per_second(Path::new(&dir))?,
                     other => ray_note = format!("the Ray driver failed ({other:?})"),
                 }
             }
@@ -501,19 +509,24 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     }
     // Where a campaign episode's time goes, in this process, one job.
     let parts = [campaign_episode_parts(profiles[0], n)?, campaign_episode_parts(profiles[1], n)?];
-    // The fast profile against the accurate one on a campaign's draws.
-    let physics_md = if opts.physics_episodes > 0 {
-        let envelope = crate::envelope::Envelope::load("envelopes/thesis-limits-report.toml")?;
-        let runner = crate::campaign::Runner {
-            controller: crate::fmu_backend::ControllerKind::Native,
-            fmu: opts.fmu.clone(),
-            plant: crate::plants::PlantKind::Mujoco,
-        };
-        let c = crate::physics_check::compare(&envelope, 1, opts.physics_episodes, 2, &runner)?;
-        c.markdown(&format!("parcel-lift physics-check --count {} --seed 1 --jobs 2", opts.physics_episodes))
-    } else {
-        "Not run (`--physics-episodes 0`).\n".into()
-    };
+    // The fast profile against the accurate one on a campaign's draws: `thesis` as the issue
+    // asks, then with the limits only reported (every episode runs to its end, judged as the
+    // thesis judged its runs).
+    let physics_md: Vec<String> = ["thesis", "envelopes/thesis-limits-report.toml"]
+        .iter()
+        .map(|envelope| -> Result<String> {
+            if opts.physics_episodes == 0 {
+                return Ok("Not run (`--physics-episodes 0`).\n".into());
+            }
+            let runner = crate::campaign::Runner {
+                controller: crate::fmu_backend::ControllerKind::Native,
+                fmu: opts.fmu.clone(),
+                plant: crate::plants::PlantKind::Mujoco,
+            };
+            let c = crate::physics_check::compare(&crate::envelope::Envelope::load(envelope)?, 1, opts.physics_episodes, 2, &runner)?;
+            Ok(c.markdown(&format!("parcel-lift physics-check --envelope {envelope} --count {} --seed 1 --jobs 2", opts.physics_episodes)))
+        })
+        .collect::<Result<_>>()?;
     let _ = std::fs::remove_dir_all(&tmp);
     // Last: it loads the GL libraries into this process.
     let (first_frame, per_frame) = crate::video::time_frames(sc, &recorded[0], 640, 480, 60)?;
@@ -569,12 +582,13 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     let _ = writeln!(md, "| one σ_min of both arms, when it is computed | {sigma:.2} | |");
 
     let _ = writeln!(md, "\n## Campaign throughput: `thesis` envelope (limits enforced), {n} episodes, seed 1\n");
-    let _ = writeln!(md, "`parcel-lift campaign --envelope thesis --count {n} --seed 1 --jobs J --physics P`; Ray: `python/ray_campaign.py … --address local --cpus 2 --chunk {}` (its time excludes starting Ray). Episodes per second from each run's summary.json.\n", (n / 8).max(1));
+    let _ = writeln!(md, "`parcel-lift campaign --envelope thesis --count {n} --seed 1 --jobs J --physics P`, {THROUGHPUT_REPEATS} runs of each, interleaved (profiles and job counts in turn); Ray: `python/ray_campaign.py … --address local --cpus 2 --chunk {}`, once (its time excludes starting Ray). Episodes per second from each run's summary.json: the median, the range in parentheses.\n", (n / 8).max(1));
     let _ = writeln!(md, "| profile | 1 job | 2 jobs | scaling (target ≥ 1.8×) | Ray, 2 CPUs | Ray / 2 jobs (target ≥ 90 %) |");
     let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
     for (k, physics) in profiles.iter().enumerate() {
-        let [e1, e2, er] = eps[k];
-        let _ = writeln!(md, "| {} | {e1:.2} | {e2:.2} | {:.2}× | {er:.2} | {:.0} % |", physics.name(), e2 / e1, 100.0 * er / e2);
+        let [e1, e2] = eps_runs[k].map(|runs| stats(runs.to_vec()));
+        let er = ray_eps[k];
+        let _ = writeln!(md, "| {} | {e1} | {e2} | {:.2}× | {er:.2} | {:.0} % |", physics.name(), e2.median / e1.median, 100.0 * er / e2.median);
     }
     if !ray_note.is_empty() {
         let _ = writeln!(md, "\nRay: {ray_note}.");
@@ -589,8 +603,11 @@ pub fn run_bench(opts: &BenchOptions) -> Result<String> {
     }
 
     let _ = writeln!(md, "\n## The fast profile against the accurate one\n");
-    let _ = writeln!(md, "The `thesis-limits-report` envelope (the thesis's ranges, velocity limits reported, not enforced): every episode runs to its end on both profiles, where on `thesis` a velocity stop would end some early (and both profiles would agree on those trivially).\n");
-    md += &physics_md;
+    let _ = writeln!(md, "First the `thesis` envelope, as issue 16 asks: its limits enforced, each episode judged by its cell's criterion (a `turned` parcel fails). Then `thesis-limits-report` (velocity limits reported, not enforced, so that no velocity stop ends an episode early on one profile only; judged as the thesis judged its runs, where a turned parcel that lands counts as a success): its position difference counts the parcels that `thesis` fails as well.\n");
+    let _ = writeln!(md, "### `thesis`\n");
+    md += &physics_md[0];
+    let _ = writeln!(md, "\n### `thesis-limits-report`\n");
+    md += &physics_md[1];
     md += PHYSICS_NOTES;
 
     let _ = writeln!(md, "\n## Memory\n");
@@ -628,6 +645,9 @@ pub fn machine_description() -> String {
 
 /// What the measurements behind the profiles showed, for the report (measured once; the
 /// tables above are regenerated).
+/// Runs of each campaign throughput measurement (`bench --report`).
+const THROUGHPUT_REPEATS: usize = 3;
+
 pub const PHYSICS_NOTES: &str = r#"
 How `fast` was chosen (the benchmark episode, then `physics-check` on 60 episodes; instruction
 counts from callgrind, which do not depend on the machine's load): at 1/480 s the episode's
@@ -650,7 +670,11 @@ to any step where the parcel rests on the floor, touched by nothing but the fing
 squeeze before lift-off, the release once the parcel stands) 3 204 → 2 978 M, and the passive
 forces switched off (`<flag spring damper>`: the scene has no springs or dampers; rows
 bit-identical) 2 934 M. On `physics-check` over 1 000 episodes the resting step left the
-agreement as it was: one disagreement, 810.
+agreement as it was: one disagreement, 810. Then, for both profiles and bit-identical rows: the
+planner's inverse kinematics stops after 60 iterations instead of 200 (every converged solve of
+800 campaign plans took at most 19; the failing ones, about 40 a plan, ran all 200) 2 796 M, and
+the torques written to `qfrc_applied` with MuJoCo's actuation disabled (gear-1 joint motors)
+2 733 M.
 
 The disagreements at seed 1, as replayed on 2026-12-25 (1000 episodes, both profiles). A tail
 of about ten parcels used to end 1.6–2.1 mm further along the carry on `fast` (653, 676 and 686

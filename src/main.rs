@@ -60,8 +60,9 @@ enum Command {
 #[derive(clap::Args)]
 struct PhysicsCheckArgs {
     /// Envelope (as `campaign --envelope`). The default reports the limits instead of
-    /// enforcing them: with `thesis`'s enforced limits most episodes end at a velocity stop
-    /// early, which would make agreement trivial.
+    /// enforcing them, so that no velocity stop ends an episode early on one profile only, and
+    /// judges as the thesis did (a turned parcel that lands succeeds); docs/performance.md
+    /// runs `thesis` as well.
     #[arg(long, default_value = "envelopes/thesis-limits-report.toml")]
     envelope: String,
     #[arg(long, default_value_t = 1000)]
