@@ -484,7 +484,7 @@ pub struct Fix {
 }
 
 /// The fixes against the campaigns' failure classes, in the order they were found.
-pub const FIXES: [Fix; 26] = [
+pub const FIXES: [Fix; 27] = [
     Fix {
         envelope: "thesis",
         slug: "wrist-levelling",
@@ -891,6 +891,30 @@ pub const FIXES: [Fix; 26] = [
         ablation: "schedule.set_down_level = false",
         ablate: |p| p.schedule.set_down_level = false,
         test: "a_level_parcel_is_set_down_on_its_place_by_both_profiles",
+    },
+    Fix {
+        envelope: "warehouse",
+        slug: "push-between-tips",
+        class: "Parcels yawing between the fingertips through the carry",
+        mode: "turned",
+        cause: "Both fingertips pushed along the plan's fixed grasp axis. Once the line between them turns about the vertical by ψ, the two \
+                pushes P = f_i/2 are no longer on one line: they make a couple 2 P ℓ sin ψ (ℓ from the line's middle to a fingertip) that turns it \
+                further, a negative yaw stiffness that grows with the squeeze, and the squeeze grows through the carry. `thesis` 810 (seed 1: \
+                5.9 kg, the squeeze 150 → 560 N) yawed in an oscillation of 0.45 s period that grew from 0.1° to 13° over the carry's descent and \
+                was set down 11.4° turned and 30 mm off. Neither the x loop's gains (`kp_x` 300, `kd_x` 15: `thesis` 1 failure either way, \
+                `warehouse` 98 and 87 against 85), a squeeze capped at 400 N (the swing still grew), nor the arms' position gains across the \
+                push (halved or doubled: it grew in both, at a period of 0.6 and 0.4 s) took it away; measuring the x loop at a point 3–12 cm \
+                across the grasp line did, whichever side the centre of mass was on, which is what led away from the centre of mass to the pushes",
+        fix: "While they hold the parcel (carry, regrasp, release) the fingertips push toward each other, along the line between them \
+              (`force_closure.push_between_tips`, `force_closure::push_direction`): the pushes stay on one line and make no couple. 810 is \
+              placed 0.7 mm off, its yaw within ±0.3° through the carry. All 2 000 `warehouse` parcels: 85 → 71 failures, `turned` 11 → 1 \
+              (28 saved, 14 lost), placement p99 8.98 → 8.76 mm. All 2 000 `thesis` parcels: 1 failure either way: 810 saved, and 1693 \
+              (7.6 kg, CoM 86 mm across) lost past a datasheet limit in the release, where arm 1's A6 passes through 0 and A5 and A7, on one \
+              line, counter-rotate unheld by any task-space loop (the same parcel stopped so at `kp_x` 300 and `kd_x` 15; a damper on that \
+              counter-rotation placed it at 0.5 N·m·s/rad but stopped it and 952 at 2, so it is not adopted)",
+        ablation: "force_closure.push_between_tips = false",
+        ablate: |p| p.force_closure.push_between_tips = false,
+        test: "a_parcel_yawing_between_the_fingertips_is_held_by_pushes_on_one_line",
     },
 ];
 

@@ -603,3 +603,32 @@ fn a_level_parcel_is_set_down_on_its_place_by_both_profiles() {
     let (a, f) = (placed(plant_api::Physics::Accurate, false), placed(plant_api::Physics::Fast, false));
     assert!(off(a) > 2.5e-3 && apart(a, f) > 2e-3, "without the fix: {a:?} / {f:?}");
 }
+
+/// The pushes on one line. Both fingertips pushed along the plan's fixed grasp axis; once the line
+/// between them turned about the vertical the two pushes made a couple that turned it further, a
+/// negative yaw stiffness growing with the squeeze (`thesis` 810 at seed 1: 5.9 kg, squeezed up to
+/// 560 N, its yaw oscillating with growing amplitude over the carry's descent, set down 11.4°
+/// turned and 30 mm off). Pushed toward each other they stay on one line
+/// (`force_closure.push_between_tips`): placed 0.7 mm off on both profiles.
+#[test]
+fn a_parcel_yawing_between_the_fingertips_is_held_by_pushes_on_one_line() {
+    let envelope = Envelope::load("thesis").expect("built in");
+    let draw = envelope.draw(1, 810);
+    assert!((draw.mass_kg - 5.915).abs() < 1e-3, "episode 810 draws {} kg", draw.mass_kg);
+    let run = |physics: plant_api::Physics, on_one_line: bool| {
+        let mut sc = envelope.scenario(&draw);
+        sc.scene.physics = physics;
+        sc.controller.force_closure.push_between_tips = on_one_line;
+        run_scenario(&sc).expect("runs").summary
+    };
+    let [accurate, fast] = [plant_api::Physics::Accurate, plant_api::Physics::Fast].map(|physics| {
+        let s = run(physics, true);
+        assert!(s.success && s.velocity_stop.is_none(), "{physics:?}: {:?} {:?}", s.failure, s.failure_detail);
+        assert!(s.placement.error_m[0].hypot(s.placement.error_m[1]) < 1.5e-3 && s.placement.yaw_error_deg.abs() < 1.0, "{physics:?}: {:?}", s.placement);
+        s.placement.error_m
+    });
+    assert!((accurate[0] - fast[0]).hypot(accurate[1] - fast[1]) < 1e-3, "the profiles {accurate:?} / {fast:?}");
+    let without = run(plant_api::Physics::Accurate, false);
+    assert_eq!(without.failure.as_deref(), Some("turned"), "{:?}", without.placement);
+    assert!(without.placement.yaw_error_deg.abs() > 5.0, "{:?}", without.placement);
+}

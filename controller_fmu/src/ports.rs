@@ -265,6 +265,7 @@ pub static PORTS: &[Port] = &[
     real!(param "force_closure.slip_time", SCALAR, Some("s"), "Time constant of the squeeze's growth toward safety times itself while the parcel slides", |d, _| d.params.force_closure.slip_time),
     real!(param "force_closure.torsion_hold_time", SCALAR, Some("s"), "Time constant over which the squeeze keeps the spin loop's torsional demand as it falls (0: this step's demand alone)", |d, _| d.params.force_closure.torsion_hold_time),
     boolean!(param "force_closure.release_x_loop", SCALAR, "Run the x position loop (eq. 3.6) on through the release toward the place, faded with the squeeze", |d, _| d.params.force_closure.release_x_loop),
+    boolean!(param "force_closure.push_between_tips", SCALAR, "Each fingertip pushes toward the other, along the line between them, while it holds the parcel, instead of along the fixed grasp axis", |d, _| d.params.force_closure.push_between_tips),
     enum_param!("squeeze_mass", "Mass in the squeeze law: 0 fixed (squeeze_mass_kg), 1 estimate_plus_margin (the estimate times 1 + squeeze_margin once trusted)",
         |d| d.params.squeeze_mass, [SqueezeMass::Fixed, SqueezeMass::EstimatePlusMargin]),
     real!(param "squeeze_mass_kg", SCALAR, Some("kg"), "Fixed squeeze mass; also the x-force mass of the non-adaptive controller", |d, _| d.params.squeeze_mass_kg),

@@ -280,7 +280,7 @@ fn the_model_description_lists_every_port_once() {
     let by_causality = |c| variables().iter().filter(|v| v.causality() == c).count();
     assert_eq!(
         (by_causality(Causality::Input), by_causality(Causality::Output), by_causality(Causality::Parameter)),
-        (37, 89, 142)
+        (37, 89, 143)
     );
 }
 

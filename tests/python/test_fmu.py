@@ -31,7 +31,7 @@ def test_model_description():
     assert md.coSimulation.modelIdentifier == "parcel_lift_controller"
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     causality = [v.causality for v in md.modelVariables]
-    assert (causality.count("input"), causality.count("output"), causality.count("parameter")) == (37, 89, 142)
+    assert (causality.count("input"), causality.count("output"), causality.count("parameter")) == (37, 89, 143)
     names = [v.name for v in md.modelVariables]
     assert len(set(names)) == len(names)
     assert len({v.valueReference for v in md.modelVariables}) == len(names)

@@ -16,7 +16,7 @@ use super::arm_eval::{ArmEval, Payload};
 use super::chain::{ArmTorques, hold_torques, level_turn_rate_bound, task_space_torques, wrist_speed_shield};
 use super::estimator::{EstimatorContext, EstimatorState, payload_regressor};
 use super::governor::CarryClock;
-use super::force_closure::{SqueezeDemand, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
+use super::force_closure::{SqueezeDemand, push_direction, reference_along, required_internal_force, squeeze_and_push, squeeze_mass, squeeze_ramp};
 use super::grip::{GripState, HeldParcel, SET_DOWN_TILT_TOLERANCE};
 use super::hybrid::HybridState;
 use super::io::{Inputs, Outputs};
@@ -387,7 +387,9 @@ impl Controller {
             let torques = if s.supervisor.phase == Phase::Failed {
                 Ok(hold_torques(p, eval))
             } else {
-                let contact = Contact { push: squeeze.push[arm], measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn, grasp_tilt: s.grip.grasp_tilt, grasp_turn: s.grip.grasp_turn };
+                let holds = p.force_closure.push_between_tips && matches!(phase, Phase::Carry | Phase::Regrasp | Phase::Release);
+                let direction = if holds { push_direction(&tips, arm, &plan.push[arm]) } else { plan.push[arm] };
+                let contact = Contact { push: squeeze.push[arm], direction, measured: inputs.normal_force[arm], spin_moment: 0.5 * spin_moment, wrist_turn: s.grip.wrist_turn, grasp_tilt: s.grip.grasp_tilt, grasp_turn: s.grip.grasp_turn };
                 let at = PhaseTime { phase, since, duration: timeline.duration(phase) };
                 match arm_target(plan, arm, &s.segments[arm], at, &reference, &contact, &eval.pose) {
                     None => {

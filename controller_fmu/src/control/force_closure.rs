@@ -79,6 +79,10 @@ pub struct ForceClosureParams {
     /// Run the x loop (eq. 3.6) on through the release toward the place, faded with the
     /// squeeze.
     pub release_x_loop: bool,
+    /// Each fingertip pushes toward the other, along the line between them, while it holds the
+    /// parcel (carry, regrasp, release), instead of along the plan's fixed grasp axis (the
+    /// thesis's x); see [`push_direction`].
+    pub push_between_tips: bool,
     /// Time constant over which the squeeze keeps the spin loop's torsional demand as it falls
     /// (s), see [`held_demand`](super::grip::held_demand); 0: this step's demand alone.
     pub torsion_hold_time: f64,
@@ -102,6 +106,7 @@ impl Default for ForceClosureParams {
             slip_speed: 0.03,
             slip_time: 0.02,
             release_x_loop: true,
+            push_between_tips: true,
             torsion_hold_time: 0.05,
         }
     }
@@ -172,6 +177,23 @@ pub fn is_sliding(p: &ForceClosureParams, slip: f64, slip_rate: f64) -> bool {
 /// error `e = x_d − x` (the thesis prints `x − x_d`, which is positive feedback).
 pub fn external_force_x(p: &ForceClosureParams, mass: f64, a_x_desired: f64, e: f64, e_dot: f64) -> f64 {
     mass * (a_x_desired + p.kp_x * e + p.kd_x * e_dot)
+}
+
+/// The direction fingertip `arm` pushes along (world unit vector), with the fingertips at
+/// `tips` and `push` the plan's direction for it. Pushed along a fixed axis, the two pushes
+/// P = f_i/2 form a couple once the line between the fingertips turns about the vertical by ψ:
+/// 2 P ℓ sin ψ over the lever ℓ from the line's middle to a fingertip, turning it further, a
+/// negative yaw stiffness that grows with the squeeze. It drove `thesis` episode 810 (seed 1:
+/// 5.9 kg, squeezed 150 → 560 N through the carry) into a yaw oscillation of 0.45 s that grew
+/// from 0.1° to 13° over the carry's descent. Pushed toward each other the pushes stay on one
+/// line and make no couple. `push` itself where the fingertips coincide or cross.
+pub fn push_direction(tips: &[Vector3<f64>; 2], arm: usize, push: &Vector3<f64>) -> Vector3<f64> {
+    let line = tips[1 - arm] - tips[arm];
+    let length = line.norm();
+    if length < 1e-6 || line.dot(push) <= 0.0 {
+        return *push;
+    }
+    line / length
 }
 
 /// Split internal and external force over the two arms so that neither pulls (eqs. 3.7–3.8).
@@ -329,6 +351,24 @@ mod tests {
         assert!((friction_load(2.0, [7.0, 3.0, 4.0 - STANDARD_GRAVITY]) - 10.0).abs() < 1e-12);
         // Free fall needs no friction; x acceleration is carried by the normal forces.
         assert!(friction_load(2.0, [5.0, 0.0, -STANDARD_GRAVITY]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_pushes_between_turned_fingertips_make_no_couple() {
+        // The line between the fingertips turned by ψ about the vertical, P each.
+        let (l, psi, p) = (0.144, 0.05_f64, 300.0);
+        let u = Vector3::new(psi.cos(), psi.sin(), 0.0);
+        let tips = [-u * l, u * l];
+        let plan = [Vector3::x(), -Vector3::x()];
+        let moment = |d: [Vector3<f64>; 2]| (0..2).map(|a| tips[a].cross(&(d[a] * p)).z).sum::<f64>();
+        let along = [0, 1].map(|a| push_direction(&tips, a, &plan[a]));
+        assert!((along[0] - u).norm() < 1e-15 && (along[1] + u).norm() < 1e-15, "{along:?}");
+        assert!(moment(along).abs() < 1e-12);
+        // Along the fixed axis: the couple 2 P ℓ sin ψ, turning the line further (+z for ψ > 0).
+        assert!((moment(plan) - 2.0 * p * l * psi.sin()).abs() < 1e-12, "{}", moment(plan));
+        // Fingertips that coincide or crossed keep the plan's direction.
+        assert_eq!(push_direction(&[Vector3::zeros(); 2], 0, &plan[0]), plan[0]);
+        assert_eq!(push_direction(&[tips[1], tips[0]], 0, &plan[0]), plan[0]);
     }
 
     #[test]

@@ -115,6 +115,8 @@ impl ArmSegment {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Contact {
     pub push: f64,
+    /// The direction it pushes along (world unit vector), [`push_direction`](super::force_closure::push_direction).
+    pub direction: Vector3<f64>,
     pub measured: f64,
     pub spin_moment: f64,
     /// The turn of the tool's orientation target about the grasp axis (rad, world x) that
@@ -204,7 +206,7 @@ pub fn arm_target(plan: &Plan, arm: usize, segment: &ArmSegment, at: PhaseTime, 
                 pose: se3::transform(&rotation, &position),
                 twist,
                 twist_rate,
-                push_direction: Some(push),
+                push_direction: Some(contact.direction),
                 force: contact.push,
                 measured_force: contact.measured,
                 // About the grasp axis, in the fingertip's frame.
@@ -300,7 +302,7 @@ mod tests {
         segment.enter(&plan, 0, Phase::Carry, &pose, plan.params.trajectory.pick[2], &[0.0; 3]);
         assert!(segment.carry_offset.norm() < 1e-12, "entered at the nominal grasp: {:?}", segment.carry_offset);
         let reference = ParcelReference { position: [0.05, 0.0, 0.3], velocity: [0.0, 0.4, 0.1], acceleration: [0.0; 3] };
-        let contact = Contact { push: 70.0, measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0, grasp_turn: 0.0 };
+        let contact = Contact { push: 70.0, direction: Vector3::x(), measured: 65.0, spin_moment: 0.0, wrist_turn: 0.0, grasp_tilt: 0.0, grasp_turn: 0.0 };
         let at = |phase| PhaseTime { phase, since: 1.0, duration: 2.0 };
         let t = arm_target(&plan, 0, &segment, at(Phase::Carry), &reference, &contact, &pose).unwrap();
         let p = se3::translation(&t.pose);
