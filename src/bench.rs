@@ -676,16 +676,18 @@ planner's inverse kinematics stops after 60 iterations instead of 200 (every con
 the torques written to `qfrc_applied` with MuJoCo's actuation disabled (gear-1 joint motors)
 2 733 M.
 
-The disagreements at seed 1, as replayed on 2026-12-25 (1000 episodes, both profiles). A tail
-of about ten parcels used to end 1.6–2.1 mm further along the carry on `fast` (653, 676 and 686
-beyond 2 mm): level parcels were carried onto the floor and landed where their sag met the
-carry's last slope, and the fast parcel's sag had crossed the set-down's 2 mm tolerance where the
-accurate one's had not. With every parcel set down vertically (`schedule.set_down_level`,
-docs/campaign.md) they end 0.01, 0.03 and 0.02 mm apart. 810 ends apart along x, turned on both
-profiles: its parcel yaws and slides along the push in an oscillation that grows through the
-carry's descent (the one `thesis` failure of docs/campaign.md), and the release finds the two at
-different phases of it. 952's 5.4 % mass difference (its wrist went unstable in the regrasp) is
-gone with the levelling bounded by the joints' speed.
+No disagreement is left at seed 1 (1000 episodes of each envelope, 2026-12-25). A tail of about
+ten parcels used to end 1.6–2.1 mm further along the carry on `fast` (653, 676 and 686 beyond
+2 mm): level parcels were carried onto the floor and landed where their sag met the carry's last
+slope, and the fast parcel's sag had crossed the set-down's 2 mm tolerance where the accurate
+one's had not; with every parcel set down vertically (`schedule.set_down_level`,
+docs/campaign.md) they end 0.01–0.03 mm apart. 810 was the last, 3.19 mm apart: its parcel yawed
+between the fingertips in an oscillation that grew through the carry's descent (the two pushes
+along the fixed grasp axis made a couple once the line between the fingertips turned), and the
+release found the two profiles at different phases of it; with the fingertips pushing along the
+line between them (`force_closure.push_between_tips`, docs/campaign.md) its yaw stays within
+±0.3° and the profiles place it 0.19 mm apart. 952's 5.4 % mass difference (its wrist went
+unstable in the regrasp) is gone with the levelling bounded by the joints' speed.
 
 The plant's `mj_step1`/`mj_step2` split (no `mj_forward` per step) leaves the trajectory for a
 given torque sequence bit-identical to plain `mj_step` (tested); what changes is the sensed

@@ -48,6 +48,17 @@ fn saved_by_the_fix(
     run_scenario(&sc).expect("runs").summary
 }
 
+/// Episode `index` of `envelope` at seed 1 (its drawn mass checked) on `physics`, with `change`
+/// made to its controller: its summary.
+fn episode_on(envelope: &Envelope, index: u64, mass_kg: f64, physics: plant_api::Physics, change: impl Fn(&mut controller_fmu::control::Params)) -> Summary {
+    let draw = envelope.draw(1, index);
+    assert!((draw.mass_kg - mass_kg).abs() < 1e-3, "episode {index} draws {} kg", draw.mass_kg);
+    let mut sc = envelope.scenario(&draw);
+    sc.scene.physics = physics;
+    change(&mut sc.controller);
+    run_scenario(&sc).expect("runs").summary
+}
+
 /// Episodes `cases` (index, drawn mass) of the `warehouse` envelope at seed 1: each placed inside
 /// the limits, and `fails_without` its fix taken out by `ablate`.
 fn warehouse_saved(cases: &[(u64, f64)], ablate: impl Fn(&mut controller_fmu::control::Params), fails_without: impl Fn(&Summary) -> bool) {
@@ -353,12 +364,13 @@ fn a_sagging_parcel_reaches_the_floor_only_in_the_set_down() {
 /// normal forces' couple (2·a·N·sin ψ) made the fingertips give way across the push and squared
 /// the parcel (episode 178: 10° drawn, 9.9° lost by the place). Since the model carries the
 /// payload's inertia along the vertical the couple drives the arms instead, in the squeeze
-/// (pinned on 57, 8.3 kg turned by −8.3°, and 63, 11.0 kg by −6.9°: A7 past its datasheet
-/// speed). The grasp axis is now turned by the yaw perception sees (`grasp_along_yaw`).
+/// (pinned on 63, 11.0 kg turned by −6.9°, and 83, 5.9 kg: A7 past its datasheet speed; on 57
+/// too until the pushes between the fingertips). The grasp axis is now turned by the yaw
+/// perception sees (`grasp_along_yaw`).
 #[test]
 fn a_parcel_turned_on_the_floor_is_squeezed_along_its_faces_normal() {
     let in_the_squeeze = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "squeeze");
-    warehouse_saved(&[(57, 8.339), (63, 10.968)], |c| c.grasp_along_yaw = false, in_the_squeeze);
+    warehouse_saved(&[(63, 10.968), (83, 5.919)], |c| c.grasp_along_yaw = false, in_the_squeeze);
 }
 
 /// The A3 hold near the shoulder's alignment. The locked-A3 chain holds A3 with a PD scaled by
@@ -376,11 +388,11 @@ fn the_a3_hold_does_not_ring_where_a1_and_a3_align() {
 /// The release holds x. Along the push both tools are force-controlled, and the x loop
 /// (eq. 3.6) that places the parcel ran in the carry only: through the release (lengthened by
 /// the slow set-down) the pair drifted together along x as the squeeze faded (episodes 356 and
-/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 197). The loop now runs on through the release, faded with the squeeze
+/// 395 when the fix came: 11.2 and 10.9 mm short in x; pinned now on 110 and 384). The loop now runs on through the release, faded with the squeeze
 /// (`force_closure.release_x_loop`).
 #[test]
 fn the_release_keeps_placing_the_parcel_along_the_push() {
-    warehouse_saved(&[(110, 2.489), (197, 11.491)], |c| c.force_closure.release_x_loop = false, |s| {
+    warehouse_saved(&[(110, 2.489), (384, 3.906)], |c| c.force_closure.release_x_loop = false, |s| {
         missed_by(s, 0, 0.01) || missed_by(s, 0, -0.01)
     });
 }
@@ -420,14 +432,14 @@ fn a_parcel_that_turns_at_lift_off_is_grasped_again_nearer_its_centre_of_mass() 
 
 /// The wrist's speed shield. The wrist carries only the tool, but a parcel turning or settling
 /// between the fingertips, or a contact letting go, drives it through the contact's friction:
-/// (when the fix came; pinned now on 182, 238 and 334) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
+/// (when the fix came; pinned now on 182, 98 and 134) episode 55 (6.0 kg, regrasped) whipped A7 past its datasheet speed as the regrasp let go of
 /// the set-down parcel, 39 (11.4 kg) in the carry, and 137 (9.8 kg) spun A5 in the squeeze after
 /// its regrasp. A wrist joint past 80 % of its datasheet speed is now braked
 /// (`limits.wrist_shield_onset`).
 #[test]
 fn a_wrist_driven_through_the_contact_is_braked_inside_its_speed_limit() {
     let by_the_wrist = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| ["A5", "A6", "A7"].contains(&v.joint.as_str()));
-    warehouse_saved(&[(182, 6.827), (238, 6.559), (334, 10.832)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
+    warehouse_saved(&[(182, 6.827), (98, 4.798), (134, 11.107)], |c| c.limits.wrist_shield_onset = 1.0, by_the_wrist);
 }
 
 /// The `fastest` carry's acceleration. TOPP-RA timed the carry at the joints' full acceleration
@@ -443,12 +455,12 @@ fn a_heavy_parcel_carried_at_the_fastest_pace_is_set_down_on_the_place() {
 /// The `fastest` moves' acceleration, measured rather than explained (docs/campaign.md): with
 /// every move but the carry at the whole acceleration bounds, the regrasps of 11.3 kg (21) and
 /// 10.2 kg (49) ended with arm 2's A7 past its datasheet speed (262, 5.0 kg, and 377, 1.7 kg,
-/// until the torsion hold; pinned now on 40, 9.0 kg, and 217, 10.4 kg, whose A7 passes it in the
+/// until the torsion hold; pinned now on 40, 9.0 kg, and 306, 11.5 kg, whose A7 passes it in the
 /// carry); at 60 % of them (`limits.fastest_acceleration_fraction`) both are placed.
 #[test]
 fn the_fastest_moves_keep_a_margin_below_the_acceleration_bounds() {
     let by_a7 = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.joint == "A7");
-    warehouse_saved(&[(40, 8.984), (217, 10.446)], |p| p.limits.fastest_acceleration_fraction = 1.0, by_a7);
+    warehouse_saved(&[(40, 8.984), (306, 11.541)], |p| p.limits.fastest_acceleration_fraction = 1.0, by_a7);
 }
 
 /// The regrasp's window is the lift-off's. It counted the carry's lift of the moment, so a
@@ -473,12 +485,12 @@ fn a_parcel_turned_on_its_way_down_to_the_place_is_not_grasped_again_there() {
 /// the chain while leaving out A3's own share of it, J_3ᵀ W; the hold's PD made up the
 /// difference with A3 deflected by up to 4.6°, and as a regrasp let go of the squeeze A3 swung
 /// back, A5 and A7 turning against it to hold the tool, A7 past its datasheet speed (11.8 kg,
-/// 275, and 9.5 kg, 434, when the fix came; pinned now on 18, 11.6 kg, and 153, 11.0 kg). The chain's acceleration now leaves the push out and A3 carries its share
+/// 275, and 9.5 kg, 434, when the fix came; pinned now on 155, 11.1 kg, and 197, 11.5 kg). The chain's acceleration now leaves the push out and A3 carries its share
 /// (`hybrid.a3_contact_reaction`).
 #[test]
 fn an_arm_does_not_unwind_as_its_squeeze_lets_go() {
     let a7_in_the_regrasp = |s: &Summary| s.velocity_stop.as_ref().is_some_and(|v| v.phase == "regrasp" && v.joint == "A7");
-    warehouse_saved(&[(18, 11.628), (153, 11.040)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
+    warehouse_saved(&[(155, 11.120), (197, 11.491)], |p| p.hybrid.a3_contact_reaction = false, a7_in_the_regrasp);
 }
 
 /// The centred carry. A long parcel picked off to one side is reached at the pick with the tool
@@ -502,25 +514,28 @@ fn a_long_parcel_picked_off_to_one_side_is_carried_centred_first() {
 /// give way across the push by different amounts as the carry brakes a heavy parcel, and a
 /// regrasp's set-down may turn it (episode 1676, 8.8 kg: −0.3° to −4.5° in the regrasp, −12° at
 /// the carry's end). The line between the fingertips' targets now turns about the vertical
-/// against the yaw away from the floor's (`force_closure.yaw_level_rate`): 236 (8.9 kg) and 243
-/// (5.5 kg) end turned without it (53 did until the payload's vertical inertia, 267 until the
-/// torsion hold).
+/// against the yaw away from the floor's (`force_closure.yaw_level_rate`). 236 (8.9 kg) and 243
+/// (5.5 kg) ended turned without it (53 did until the payload's vertical inertia, 267 until the
+/// torsion hold); since the fingertips push along the line between them no parcel of the first
+/// 400 does, and the levelling takes 243's yaw at the place from 4.6° to 1.9°.
 #[test]
 fn a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips() {
-    warehouse_saved(&[(236, 8.942), (243, 5.499)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.failure.as_deref() == Some("turned"));
+    warehouse_saved(&[(243, 5.499)], |p| p.force_closure.yaw_level_rate = 0.0, |s| s.placement.yaw_error_deg.abs() > 4.0);
+    let envelope = Envelope::load("warehouse").expect("built in");
+    let with = saved_by_the_fix(&envelope, 243, 5.499, |_| {}, |_| {});
+    assert!(with.placement.yaw_error_deg.abs() < 2.5, "{:?}", with.placement);
 }
 
 
 /// A heavy parcel's pull on a fingertip turned the tool about the wrist, which the model saw as
 /// light, and the fingertip sagged: the grasp line tilted, the parcel pitched, met the floor
 /// pitched and settled along the push. With the payload's inertia along the vertical in the
-/// model (`estimator.vertical_payload_inertia`) both are placed; without it 1342 (11.5 kg)
-/// settled 22 mm along +x and 1186 (10.1 kg) 27 mm along −x.
+/// model (`estimator.vertical_payload_inertia`) it is placed; without it 306 (11.5 kg) settles
+/// 17 mm along −x (1342 and 1186, 22 mm along +x and 27 mm along −x when the fix came, are placed
+/// without it since the pushes between the fingertips).
 #[test]
 fn a_heavy_parcel_is_carried_level_by_fingertips_that_carry_its_inertia() {
-    let ablate = |p: &mut controller_fmu::control::Params| p.estimator.vertical_payload_inertia = false;
-    warehouse_saved(&[(1342, 11.538)], ablate, |s| missed_by(s, 0, 0.015));
-    warehouse_saved(&[(1186, 10.110)], ablate, |s| missed_by(s, 0, -0.015));
+    warehouse_saved(&[(306, 11.541)], |p| p.estimator.vertical_payload_inertia = false, |s| missed_by(s, 0, -0.015));
 }
 
 /// The spin loop's rate term differences the observed turn, whose slope steps at each camera
@@ -539,12 +554,12 @@ fn a_squeeze_that_keeps_the_torsional_demand_spares_the_wrist() {
 /// its centre moving by about half its height times the sine of the turn (docs/campaign.md,
 /// "Where the missed targets of `warehouse` went off"). With the carry ending off the place
 /// against that move (`schedule.set_down_settle`) both come to rest on it; without, 69
-/// (6.8 kg) settled 12.3 mm off along +y and 31 (3.5 kg) 11.5 mm along −x (140, pinned here
-/// before, is lost to `turned` since every parcel is set down: docs/campaign.md).
+/// (6.8 kg) settles 13.8 mm off along +y and 212 (1.3 kg) 11.8 mm along +x (140 was pinned here
+/// until every parcel was set down, 31 until the pushes between the fingertips: docs/campaign.md).
 #[test]
 fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
     let envelope = Envelope::load("warehouse").expect("built in");
-    for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (31, 3.466, 0, -0.010)] {
+    for (index, mass, k, bound) in [(69, 6.783, 1, 0.010), (212, 1.290, 0, 0.010)] {
         let without = saved_by_the_fix(&envelope, index, mass, |_| {}, |c| c.schedule.set_down_settle = false);
         assert!(missed_by(&without, k, bound), "episode {index} without the fix: {:?} {:?}", without.failure, without.placement.error_m);
     }
@@ -554,11 +569,11 @@ fn a_turned_parcel_set_down_against_its_settling_comes_to_rest_on_the_place() {
 /// the carry, and a heavy parcel's pitch swings at about 2 Hz as the carry descends: at the
 /// raise's 0.1 s the aim along the push swung with it (thesis 810: from −5 to +19 mm), the push
 /// loop chased it and the swing grew (±2° to 8°) until the low corner struck the floor and A4
-/// passed its limit. At 0.5 s (`schedule.set_down_settle_time`) both are placed; at 0.1 s 197
-/// (11.5 kg) and 362 (11.2 kg) missed by 10.3 and 10.3 mm.
+/// passed its limit. At 0.5 s (`schedule.set_down_settle_time`) it is placed; at 0.1 s 362
+/// (11.2 kg) missed by 11 mm (197 too, until the pushes between the fingertips).
 #[test]
 fn an_aim_against_the_settling_follows_the_turn_too_slowly_to_be_chased() {
-    warehouse_saved(&[(197, 11.491), (362, 11.214)], |c| c.schedule.set_down_settle_time = 0.1, |s| s.failure.as_deref() == Some("missed_target"));
+    warehouse_saved(&[(362, 11.214)], |c| c.schedule.set_down_settle_time = 0.1, |s| s.failure.as_deref() == Some("missed_target"));
 }
 
 /// Near the wrist's singularity (A6 near 0, A5 and A7 on one line) a turn of the tool across
@@ -580,19 +595,14 @@ fn the_wrists_level_a_parcel_no_faster_than_their_joints_can_turn() {
 /// parcel within the tilt tolerance was carried onto the floor: it met the floor wherever its
 /// sag (slip and lag, under 2 mm here) put it on that slope, short of the place along the
 /// carry, and the profiles' small differences in sag moved that landing (`thesis-limits-report`
-/// 653 at seed 1: placed 2.9 mm off on `accurate`, 0.8 mm on `fast`, 2.1 mm apart). Now every
-/// parcel's carry ends above the floor and the set-down lowers it vertically onto its place
-/// (`schedule.set_down_level`; measured 0.76 and 0.77 mm off).
+/// 676 at seed 1: placed 2.3 mm off on `accurate`, 0.3 mm on `fast`, 2.0 mm apart; 653 was the
+/// case until the pushes between the fingertips). Now every parcel's carry ends above the floor
+/// and the set-down lowers it vertically onto its place (`schedule.set_down_level`).
 #[test]
 fn a_level_parcel_is_set_down_on_its_place_by_both_profiles() {
     let envelope = Envelope::load("envelopes/thesis-limits-report.toml").expect("loads");
-    let draw = envelope.draw(1, 653);
-    assert!((draw.mass_kg - 4.131).abs() < 1e-3, "episode 653 draws {} kg", draw.mass_kg);
     let placed = |physics: plant_api::Physics, level: bool| {
-        let mut sc = envelope.scenario(&draw);
-        sc.scene.physics = physics;
-        sc.controller.schedule.set_down_level = level;
-        let s = run_scenario(&sc).expect("runs").summary;
+        let s = episode_on(&envelope, 676, 4.094, physics, |c| c.schedule.set_down_level = level);
         assert!(s.success, "{physics:?}, set_down_level {level}: {:?} {:?}", s.failure, s.failure_detail);
         s.placement.error_m
     };
@@ -601,7 +611,7 @@ fn a_level_parcel_is_set_down_on_its_place_by_both_profiles() {
     let (a, f) = (placed(plant_api::Physics::Accurate, true), placed(plant_api::Physics::Fast, true));
     assert!(off(a) < 1.5e-3 && off(f) < 1.5e-3 && apart(a, f) < 0.5e-3, "with the fix: {a:?} / {f:?}");
     let (a, f) = (placed(plant_api::Physics::Accurate, false), placed(plant_api::Physics::Fast, false));
-    assert!(off(a) > 2.5e-3 && apart(a, f) > 2e-3, "without the fix: {a:?} / {f:?}");
+    assert!(off(a) > 2e-3 && apart(a, f) > 1.5e-3, "without the fix: {a:?} / {f:?}");
 }
 
 /// The pushes on one line. Both fingertips pushed along the plan's fixed grasp axis; once the line
@@ -613,14 +623,7 @@ fn a_level_parcel_is_set_down_on_its_place_by_both_profiles() {
 #[test]
 fn a_parcel_yawing_between_the_fingertips_is_held_by_pushes_on_one_line() {
     let envelope = Envelope::load("thesis").expect("built in");
-    let draw = envelope.draw(1, 810);
-    assert!((draw.mass_kg - 5.915).abs() < 1e-3, "episode 810 draws {} kg", draw.mass_kg);
-    let run = |physics: plant_api::Physics, on_one_line: bool| {
-        let mut sc = envelope.scenario(&draw);
-        sc.scene.physics = physics;
-        sc.controller.force_closure.push_between_tips = on_one_line;
-        run_scenario(&sc).expect("runs").summary
-    };
+    let run = |physics: plant_api::Physics, on_one_line: bool| episode_on(&envelope, 810, 5.915, physics, |c| c.force_closure.push_between_tips = on_one_line);
     let [accurate, fast] = [plant_api::Physics::Accurate, plant_api::Physics::Fast].map(|physics| {
         let s = run(physics, true);
         assert!(s.success && s.velocity_stop.is_none(), "{physics:?}: {:?} {:?}", s.failure, s.failure_detail);
