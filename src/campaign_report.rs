@@ -764,7 +764,9 @@ pub const FIXES: [Fix; 27] = [
         fix: "The line between the fingertips' targets turns about the vertical against the parcel's yaw away from its yaw on the floor \
               (γ̇ = −k ψ, `force_closure.yaw_level_rate` k = 1 1/s, as the pitch's levelling). All 2 000 `warehouse` parcels (with \
               turning counted as slip and the torsional squeeze sized for the hold, both since taken out): 192 failures without, 160 \
-              with (`turned` 47 to 17, `missed_target` 55 to 64); k = 0.5 gave 167, k = 2 191",
+              with (`turned` 47 to 17, `missed_target` 55 to 64); k = 0.5 gave 167, k = 2 191. Since the fingertips push along the line \
+              between them (\"Parcels yawing between the fingertips through the carry\") no parcel of the ablation's episodes ends `turned` \
+              without it: what it saves there ends past a limit or slipped, and it takes 243's yaw at the place from 4.6° to 1.9°",
         ablation: "force_closure.yaw_level_rate = 0.0",
         ablate: |p| p.force_closure.yaw_level_rate = 0.0,
         test: "a_parcel_turned_about_the_vertical_is_turned_back_by_the_fingertips",
