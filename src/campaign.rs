@@ -635,7 +635,8 @@ pub fn run_campaign(c: &Campaign) -> Result<CampaignSummary> {
     let written: Result<()> = pool.install(|| {
         todo.par_iter().with_max_len(1).try_for_each(|&i| -> Result<()> {
             let draw = c.envelope.draw(c.seed, i);
-            let (outcome, _, _) = c.runner.run(&c.envelope, &draw);
+            let (outcome, episode, _) = c.runner.run(&c.envelope, &draw);
+            episode.map(crate::master::recycle);
             let ok = outcome.success;
             journal.append(&Row { index: i, draw, outcome }.csv())?;
             let n = finished.fetch_add(1, Ordering::Relaxed) + 1;

@@ -303,6 +303,25 @@ pub struct Episode {
     pub summary: Summary,
 }
 
+thread_local! {
+    /// A sample buffer handed back by [`recycle`], for the next episode on this thread to fill.
+    static SAMPLE_BUFFER: std::cell::RefCell<Vec<Sample>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Hand `episode`'s sample buffer to the next [`run_episode`] on this thread. A campaign's record
+/// of a few MB is otherwise mapped fresh by the allocator for every episode and faulted in page
+/// by page: 1 100 faults an episode (`thesis`, fast; `/usr/bin/time -v`).
+pub fn recycle(episode: Episode) {
+    let mut samples = episode.samples;
+    samples.clear();
+    let _ = SAMPLE_BUFFER.try_with(|b| {
+        let mut kept = b.borrow_mut();
+        if samples.capacity() > kept.capacity() {
+            *kept = samples;
+        }
+    });
+}
+
 /// How long past its planned end an episode runs on until the controller is done (s), besides
 /// what its regrasps add: the speed governor slows a carry, the set-down of a turned or
 /// sagging parcel lengthens the release (up to about 2 s), the retreat's re-timing lengthens a
@@ -327,7 +346,8 @@ pub fn run_episode(plant: &mut dyn Plant, backend: &mut dyn ControllerBackend, s
     // The controller slows its carry near a joint's speed limit and lengthens its retreat if the
     // release left a tool where the planned one would break a limit: up to `LATE_GRACE_S` more.
     let late_steps = ((LATE_GRACE_S + scenario.controller.schedule.regrasp_allowance()) / h).ceil() as usize;
-    let mut samples = Vec::with_capacity(steps + 1);
+    let mut samples = SAMPLE_BUFFER.try_with(|b| std::mem::take(&mut *b.borrow_mut())).unwrap_or_default();
+    samples.reserve(steps + 1);
     let mut outputs = Outputs::default();
     let mut sensor_model = SensorModel::new(&scenario.sensors, h);
     let limits = velocity_limits();

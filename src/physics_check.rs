@@ -60,7 +60,11 @@ pub struct Comparison {
 fn run_profile(envelope: &Envelope, runner: &Runner, seed: u64, index: u64) -> ProfileRun {
     let draw = envelope.draw(seed, index);
     let (outcome, episode, _) = runner.run(envelope, &draw);
-    let final_position_m = episode.and_then(|e| e.samples.last().map(|s| s.sensors.parcel_position)).unwrap_or([f64::NAN; 3]);
+    let final_position_m = episode.map_or([f64::NAN; 3], |e| {
+        let last = e.samples.last().map_or([f64::NAN; 3], |s| s.sensors.parcel_position);
+        crate::master::recycle(e);
+        last
+    });
     ProfileRun { outcome, final_position_m }
 }
 

@@ -120,3 +120,16 @@ fn episodes_are_deterministic() {
     assert!(csv_a.len() > 100_000);
     assert!(csv_a == csv_b, "two runs of one scenario differ");
 }
+
+/// A recycled record's buffer is the next episode's (no fresh pages to fault in), and the
+/// episode it records is the same.
+#[test]
+fn a_recycled_sample_buffer_records_the_next_episode_unchanged() {
+    let sc = scenario(5.0, 0.2, true);
+    let first = run(&sc);
+    let (buffer, csv) = (first.samples.as_ptr(), timeseries_csv(&first.samples));
+    parcel_lift::master::recycle(first);
+    let second = run(&sc);
+    assert_eq!(second.samples.as_ptr(), buffer, "the buffer was not reused");
+    assert_eq!(timeseries_csv(&second.samples), csv);
+}
