@@ -672,7 +672,7 @@ forces switched off (`<flag spring damper>`: the scene has no springs or dampers
 bit-identical) 2 934 M. On `physics-check` over 1 000 episodes the resting step left the
 agreement as it was: one disagreement, 810. Then, for both profiles and bit-identical rows: the
 planner's inverse kinematics stops after 60 iterations instead of 200 (every converged solve of
-800 campaign plans took at most 19; the failing ones, about 40 a plan, ran all 200) 2 796 M, and
+800 campaign plans took at most 19; the failing ones, about 55 a plan, ran all 200) 2 796 M, and
 the torques written to `qfrc_applied` with MuJoCo's actuation disabled (gear-1 joint motors)
 2 733 M.
 

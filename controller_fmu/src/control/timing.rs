@@ -137,9 +137,9 @@ pub const LINE_GRID: usize = 24;
 /// Time samples of a quintic's check.
 const QUINTIC_SAMPLES: usize = 200;
 /// The planner's inverse kinematics gives up after this many iterations. Over the plans of 400
-/// `thesis` and 400 `warehouse` episodes (seed 1; about 370 000 solves) every solve that
+/// `thesis` and 400 `warehouse` episodes (seed 1; about 890 000 solves) every solve that
 /// converged did so within 19 iterations; the ones that did not (a seed on the wrong branch, a
-/// pose past a joint limit: about 40 per plan) ran all 200 of [`IkOptions::default`], whose last
+/// pose past a joint limit: about 55 per plan) ran all 200 of [`IkOptions::default`], whose last
 /// 140 were 4.7 % of a fast episode's instructions (callgrind; the rows are unchanged).
 pub const PLANNER_IK_ITERATIONS: usize = 60;
 
@@ -147,6 +147,7 @@ pub const PLANNER_IK_ITERATIONS: usize = 60;
 pub fn planner_ik_options(tolerance: f64) -> IkOptions {
     IkOptions { max_iterations: PLANNER_IK_ITERATIONS, tolerance_rotation: tolerance, tolerance_translation: tolerance, ..IkOptions::default() }
 }
+
 /// Directions of the polygon that stands in for the friction circle (inscribed, conservative).
 const FRICTION_SIDES: usize = 16;
 
